@@ -1,0 +1,1 @@
+"""The control core: pure numpy, never imports rclpy."""

@@ -1,0 +1,115 @@
+"""The interface every controller implements, and the pieces they share."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..base import BaseModel, ConfigError, WheelCommand, WheelState, _check_range
+from ..icm import twist_norm
+from ..potential import PotentialGains
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    """Controller settings: the potential-field gains and the independent rho loop."""
+
+    gains: PotentialGains = field(default_factory=PotentialGains)
+    rho_gain: float = 8.0            # 1/s, proportional gain of the rho loop
+    rho_accel_max: float = 1.0       # m/s^2, |d rho / dt| limit
+
+    def __post_init__(self) -> None:
+        """Validate the rho loop's values."""
+        _check_range('rho_gain', self.rho_gain, 0.0, 1e3, low_open=True)
+        _check_range('rho_accel_max', self.rho_accel_max, 0.0, 1e3, low_open=True)
+
+
+class RhoControl:
+    """rho controlled on its own: proportional with an acceleration limit."""
+
+    def __init__(self, gain: float, accel_max: float) -> None:
+        """Store the gain (1/s) and the acceleration limit (m/s^2)."""
+        self.gain = gain
+        self.accel_max = accel_max
+        self.rho = 0.0
+        self.rho_dot = 0.0
+
+    def step(self, rho_target: float, dt: float, rho_max: float = np.inf) -> float:
+        """Advance rho one step towards ``rho_target``, never above ``rho_max``."""
+        rate = self.gain * (rho_target - self.rho)
+        rate = min(max(rate, -self.accel_max), self.accel_max)
+        # never overshoot the target within one step
+        new = self.rho + rate * dt
+        if (rho_target - self.rho) * (rho_target - new) < 0.0:
+            new = rho_target
+        new = min(max(new, 0.0), rho_max)
+        self.rho_dot = (new - self.rho) / dt
+        self.rho = new
+        return new
+
+
+class Controller:
+    """One control cycle: (target ICM, measured wheels) -> wheel set points."""
+
+    name = 'controller'
+
+    def __init__(self, model: BaseModel, config: ControllerConfig, dt: float) -> None:
+        """Keep the model, settings and cycle time (s); start at rest, wheels at zero."""
+        if not dt > 0.0:
+            raise ConfigError(f'control period must be positive, got {dt!r}')
+        self.model = model
+        self.config = config
+        self.dt = float(dt)
+        self.rho_control = RhoControl(config.rho_gain, config.rho_accel_max)
+        n = model.n
+        self.phi = 0.0
+        self.theta = 0.0
+        self.phi_dot = 0.0
+        self.theta_dot = 0.0
+        self.last = WheelCommand.rest(np.zeros(n))
+        self.debug = {'error': np.zeros(2), 'force': np.zeros(2), 'velocity': np.zeros(2)}
+
+    @property
+    def icm(self) -> np.ndarray:
+        """Return the controlled ICM state (rho, phi, theta)."""
+        return np.array([self.rho_control.rho, self.phi, self.theta])
+
+    def limited_target(self, target) -> np.ndarray:
+        """Scale a target (rho, phi, theta) down along its own (phi, theta) to the limits."""
+        rho, phi, theta = (float(v) for v in target)
+        rho_max = float(self.model.max_rho(phi, theta))
+        return np.array([min(max(rho, 0.0), rho_max), phi, theta])
+
+    def reset(self, measured: WheelState) -> None:
+        """Start from the measured wheel states: no step in any set point."""
+        model = self.model
+        phi, theta, _ = model.fit_icm(measured.steer_angle)
+        twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
+        self.phi, self.theta = phi, theta
+        self.phi_dot = self.theta_dot = 0.0
+        self.rho_control.rho = float(twist_norm(twist, model.d_max))
+        self.rho_control.rho_dot = 0.0
+        self.last = WheelCommand(measured.steer_angle.astype(float).copy(),
+                                 measured.steer_rate.astype(float).copy(),
+                                 np.zeros(model.n),
+                                 measured.drive_angle.astype(float).copy(),
+                                 measured.drive_rate.astype(float).copy(),
+                                 np.zeros(model.n))
+
+    def step(self, target, measured: WheelState | None = None) -> WheelCommand:
+        """Compute one cycle's wheel set points for target (rho, phi, theta)."""
+        raise NotImplementedError
+
+    def _command(self, steer_angle, steer_rate, drive_rate) -> WheelCommand:
+        """Complete a command: integrate drive angles, difference rates into accelerations."""
+        dt, last = self.dt, self.last
+        cmd = WheelCommand(
+            steer_angle=np.asarray(steer_angle, dtype=float),
+            steer_rate=np.asarray(steer_rate, dtype=float),
+            steer_accel=(steer_rate - last.steer_rate) / dt,
+            drive_angle=last.drive_angle + 0.5 * (drive_rate + last.drive_rate) * dt,
+            drive_rate=np.asarray(drive_rate, dtype=float),
+            drive_accel=(drive_rate - last.drive_rate) / dt)
+        self.last = cmd
+        return cmd

@@ -1,0 +1,94 @@
+"""The potential field of the paper in the (phi, theta) plane (eq 16-21).
+
+Every singular configuration (eq 13) is an obstacle with a Khatib potential (eq 16) over an
+ellipsoidal distance (eq 17); the target pulls through a friction-stabilised, speed-capped
+attractive force (eq 19-21).  Differences in phi are wrapped, so the plane is a cylinder.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from .angles import diff
+from .base import ConfigError, _check_range
+
+
+@dataclass(frozen=True)
+class PotentialGains:
+    """Gains of the potential-field controller (the paper's Fig. 7 values by default).
+
+    ``k_nu`` (friction), ``v_max`` (ICM speed cap) and ``virtual_mass`` are not given in the
+    paper; see config/cob3.yaml for why these defaults.
+    """
+
+    k_p: float = 6.0                  # attraction per rad of error
+    eta: float = 8.0                  # repulsion strength, eq 16
+    r_0: float = 1.4                  # influence radius in units of the ellipse, eq 16
+    a: float = 0.5                    # rad, ellipse semi-axis along phi, eq 17
+    b: float = 0.15                   # rad, ellipse semi-axis along theta, eq 17
+    k_nu: float = 4.0                 # friction, eq 19
+    v_max: float = 1.5 * math.pi      # rad/s, ICM speed cap, eq 21
+    virtual_mass: float = 1.0         # the paper integrates force as acceleration: mass 1
+
+    def __post_init__(self) -> None:
+        """Validate every gain; raise ConfigError naming the first bad one."""
+        for name, low, high in (('k_p', 0.0, 1e4), ('eta', 0.0, 1e4), ('r_0', 0.0, 100.0),
+                                ('a', 0.0, 10.0), ('b', 0.0, 10.0), ('k_nu', 0.0, 1e4),
+                                ('v_max', 0.0, 1e3), ('virtual_mass', 0.0, 1e3)):
+            value = getattr(self, name)
+            if not isinstance(value, (int, float)):
+                raise ConfigError(f'parameter {name} must be a number, got {value!r}')
+            _check_range(name, float(value), low, high, low_open=name != 'eta')
+
+
+def ellipsoidal_distance(x, singular, a: float, b: float) -> np.ndarray:
+    """Return r_IS (eq 17) from ICM points x (..., 2) to singular points (M, 2): (..., M)."""
+    x = np.asarray(x, dtype=float)[..., None, :]
+    dphi = diff(x[..., 0], singular[:, 0])
+    dtheta = x[..., 1] - singular[:, 1]
+    return np.sqrt((dphi / a) ** 2 + (dtheta / b) ** 2)
+
+
+def repulsive_potential(x, singular, gains: PotentialGains) -> np.ndarray:
+    """Return the summed repulsive potential U_S (eq 16) at ICM points x (..., 2)."""
+    r = np.maximum(ellipsoidal_distance(x, singular, gains.a, gains.b), 1e-9)
+    u = 0.5 * gains.eta * (1.0 / r - 1.0 / gains.r_0) ** 2
+    return np.where(r <= gains.r_0, u, 0.0).sum(-1)
+
+
+def repulsive_force(x, singular, gains: PotentialGains) -> np.ndarray:
+    """Return the summed repulsive force F_S (eq 18) at ICM points x (..., 2): (..., 2).
+
+    Inside r_0 each singularity pushes along the gradient of r_IS, away from itself; the
+    magnitude is bounded at r_IS = 1e-9 so that the force stays finite on the point itself.
+    """
+    x = np.asarray(x, dtype=float)
+    xe = x[..., None, :]
+    dphi = diff(xe[..., 0], singular[:, 0])
+    dtheta = xe[..., 1] - singular[:, 1]
+    r = np.maximum(np.sqrt((dphi / gains.a) ** 2 + (dtheta / gains.b) ** 2), 1e-9)
+    inside = r < gains.r_0
+    scale = np.where(inside, gains.eta * (1.0 / r - 1.0 / gains.r_0) / (r * r), 0.0)
+    # d r / d x = (dphi / a^2, dtheta / b^2) / r
+    fphi = scale * dphi / (gains.a ** 2 * r)
+    ftheta = scale * dtheta / (gains.b ** 2 * r)
+    return np.stack([fphi.sum(-1), ftheta.sum(-1)], axis=-1)
+
+
+def attractive_force(x, x_dot, x_target, gains: PotentialGains):
+    """Return (F_T, x_dot_d, nu) of eq 19-21 for ICM x, its rate x_dot and target x_target.
+
+    The phi error is wrapped: the ICM is pulled the short way round.
+    """
+    x = np.asarray(x, dtype=float)
+    x_target = np.asarray(x_target, dtype=float)
+    error = np.stack([diff(x_target[..., 0], x[..., 0]), x_target[..., 1] - x[..., 1]], -1)
+    x_dot_d = gains.k_p / gains.k_nu * error                                  # eq 20
+    speed = np.linalg.norm(x_dot_d, axis=-1, keepdims=True)
+    with np.errstate(divide='ignore'):
+        nu = np.minimum(1.0, gains.v_max / np.where(speed > 0, speed, 1.0))    # eq 21
+    force = -gains.k_nu * (np.asarray(x_dot, dtype=float) - nu * x_dot_d)     # eq 19
+    return force, x_dot_d, nu[..., 0]

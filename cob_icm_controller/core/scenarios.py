@@ -1,0 +1,77 @@
+"""Target sequences: the paper's Fig. 8 and Fig. 9 runs, and harder cases.
+
+A scenario is a piecewise-constant sequence of ICM targets (rho, phi, theta): ``times[k]`` is
+when target ``k`` begins.  rho is in m/s; targets beyond the base's limits are scaled down
+along their own (phi, theta) by the controller, never distorted.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass
+class Scenario:
+    """A named, piecewise-constant sequence of ICM targets."""
+
+    name: str
+    times: np.ndarray          # s, (K,), ascending, times[0] == 0
+    targets: np.ndarray        # (K, 3): rho (m/s), phi (rad), theta (rad)
+    duration: float            # s
+    seed: int | None = None
+
+    def index(self, t):
+        """Return the index of the target in force at time(s) ``t``."""
+        return np.searchsorted(self.times, np.asarray(t) + 1e-9, side='right') - 1
+
+    def target(self, t: float) -> np.ndarray:
+        """Return the target (rho, phi, theta) in force at time ``t``."""
+        return self.targets[int(self.index(t))]
+
+
+def fig8(duration: float | None = None, seed: int | None = None) -> Scenario:
+    """The paper's Fig. 8 sequence (10 s)."""
+    times = np.array([0.0, 1.0, 2.6, 5.3, 9.0])
+    targets = np.array([[0.0, 0.0, 0.0],
+                        [1.0, 0.0, 0.8],      # forward driven left turn
+                        [1.0, 3.0, 1.23],     # tight left turn, diagonal drive
+                        [1.0, 0.0, -1.4],     # tight right turn, near rotation on the spot
+                        [0.0, 0.0, -1.4]])    # stop
+    return Scenario('fig8', times, targets, 10.0 if duration is None else duration, seed)
+
+
+def random_targets(duration: float | None = None, seed: int | None = 1,
+                   period: float = 0.5) -> Scenario:
+    """The paper's Fig. 9 run: a new target every 0.5 s, uniform over the (phi, theta) plane.
+
+    rho = 1 m/s; theta is drawn uniform over [-pi/2, pi/2] as in the paper's plane.
+    """
+    duration = 7200.0 if duration is None else duration
+    seed = 1 if seed is None else seed
+    rng = np.random.default_rng(seed)
+    k = max(1, int(np.ceil(duration / period)))
+    times = np.arange(k) * period
+    targets = np.column_stack([np.ones(k), rng.uniform(-np.pi, np.pi, k),
+                               rng.uniform(-np.pi / 2, np.pi / 2, k)])
+    return Scenario('random', times, targets, duration, seed)
+
+
+SCENARIOS = {
+    'fig8': fig8,
+    'random': random_targets,
+}
+
+
+def make_scenario(name: str, duration: float | None = None,
+                  seed: int | None = None) -> Scenario:
+    """Build the scenario called ``name``."""
+    try:
+        factory = SCENARIOS[name]
+    except KeyError:
+        raise ValueError(f'unknown scenario {name!r}; choose from '
+                         f'{", ".join(sorted(SCENARIOS))}') from None
+    if duration is not None and not (np.isfinite(duration) and duration > 0):
+        raise ValueError(f'duration must be a positive number of seconds, got {duration!r}')
+    return factory(duration=duration, seed=seed)

@@ -1,0 +1,114 @@
+"""The closed loop without ROS: scenario -> controller -> wheel set points -> plant."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import sys
+import time
+
+import numpy as np
+
+from .base import BaseConfig, BaseModel, WheelState
+from .controllers import ControllerConfig, make_controller
+from .metrics import compute_metrics
+from .plant import PlantConfig, WheelModulePlant
+from .scenarios import Scenario
+
+
+@dataclass
+class SimLog:
+    """Per-cycle arrays of a closed-loop run (K cycles, N wheels)."""
+
+    t: np.ndarray                 # (K,) s, when each command was given
+    target: np.ndarray            # (K, 3) raw target (rho, phi, theta)
+    target_limited: np.ndarray    # (K, 3) scaled to the limits
+    target_index: np.ndarray      # (K,)
+    icm: np.ndarray               # (K, 3) controlled ICM state
+    steer_angle_cmd: np.ndarray   # (K, N)
+    steer_rate_cmd: np.ndarray    # (K, N)
+    drive_rate_cmd: np.ndarray    # (K, N)
+    steer_angle: np.ndarray       # (K, N) actual, one cycle later
+    steer_rate: np.ndarray        # (K, N)
+    drive_rate: np.ndarray        # (K, N)
+    error: np.ndarray             # (K, 2) (phi, theta) control error
+    force: np.ndarray             # (K, 2)
+    velocity: np.ndarray          # (K, 2)
+
+
+@dataclass
+class SimResult:
+    """A finished run: its log, metrics and the objects that produced it."""
+
+    log: SimLog
+    metrics: dict
+    scenario: Scenario
+    model: BaseModel
+    controller_config: ControllerConfig = field(default_factory=ControllerConfig)
+
+
+def simulate(scenario: Scenario, controller: str = 'paper', *,
+             base: BaseConfig | None = None,
+             controller_config: ControllerConfig | None = None,
+             plant_config: PlantConfig | None = None,
+             rate_hz: float = 20.0,
+             initial_state: WheelState | None = None,
+             progress: bool = False) -> SimResult:
+    """Run ``scenario`` in closed loop and return the log and the section-5 metrics."""
+    if not (np.isfinite(rate_hz) and 0.1 <= rate_hz <= 10000.0):
+        raise ValueError(f'rate_hz must be within [0.1, 10000], got {rate_hz!r}')
+    base = base or BaseConfig()
+    controller_config = controller_config or ControllerConfig()
+    model = BaseModel(base)
+    dt = 1.0 / rate_hz
+    ctrl = make_controller(controller, model, controller_config, dt)
+    plant = WheelModulePlant(base, plant_config or PlantConfig(), initial_state)
+    ctrl.reset(plant.state)
+    k_total = int(round(scenario.duration / dt))
+    n = model.n
+    times = np.arange(k_total) * dt
+    index = scenario.index(times)
+    target = scenario.targets[index]
+    out = {name: np.empty((k_total, n)) for name in
+           ('steer_angle_cmd', 'steer_rate_cmd', 'drive_rate_cmd',
+            'steer_angle', 'steer_rate', 'drive_rate')}
+    icm = np.empty((k_total, 3))
+    target_limited = np.empty((k_total, 3))
+    debug = {name: np.empty((k_total, 2)) for name in ('error', 'force', 'velocity')}
+    wall0 = time.perf_counter()
+    next_report = wall0 + 2.0
+    for k in range(k_total):
+        state = plant.state
+        cmd = ctrl.step(target[k], state)
+        plant.command(cmd)
+        state = plant.advance(dt)
+        out['steer_angle_cmd'][k] = cmd.steer_angle
+        out['steer_rate_cmd'][k] = cmd.steer_rate
+        out['drive_rate_cmd'][k] = cmd.drive_rate
+        out['steer_angle'][k] = state.steer_angle
+        out['steer_rate'][k] = state.steer_rate
+        out['drive_rate'][k] = state.drive_rate
+        icm[k] = ctrl.icm
+        target_limited[k] = ctrl.limited_target(target[k])
+        for name in debug:
+            debug[name][k] = ctrl.debug[name]
+        if progress and (k & 255) == 0 and time.perf_counter() > next_report:
+            wall = time.perf_counter() - wall0
+            print(f'\rsim {scenario.name}/{controller}: {times[k]:8.1f} of {scenario.duration:.0f} s'
+                  f' simulated ({100.0 * k / k_total:4.1f} %), {wall:5.1f} s wall',
+                  end='', file=sys.stderr, flush=True)
+            next_report += 1.0
+    wall = time.perf_counter() - wall0
+    if progress and wall > 2.0:
+        print(file=sys.stderr)
+    log = SimLog(t=times, target=target, target_limited=target_limited, target_index=index,
+                 icm=icm, error=debug['error'], force=debug['force'],
+                 velocity=debug['velocity'], **out)
+    metrics = compute_metrics(model, t_actual=times + dt, steer_rate_cmd=log.steer_rate_cmd,
+                              drive_rate_cmd=log.drive_rate_cmd, steer_angle=log.steer_angle,
+                              steer_rate=log.steer_rate, drive_rate=log.drive_rate,
+                              target_limited=target_limited, target_index=index,
+                              target_times=scenario.times)
+    metrics.update({'sim_time': k_total * dt, 'wall_time': wall, 'cycles': k_total,
+                    'controller': controller, 'scenario': scenario.name,
+                    'seed': scenario.seed})
+    return SimResult(log, metrics, scenario, model, controller_config)
