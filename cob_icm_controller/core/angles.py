@@ -14,7 +14,7 @@ def wrap(angle):
 
 def diff(a, b):
     """Return the shortest signed angle a - b (rad), in [-pi, pi)."""
-    return wrap(np.asarray(a, dtype=float) - np.asarray(b, dtype=float))
+    return (np.subtract(a, b, dtype=float) + np.pi) % TWO_PI - np.pi
 
 
 def nearest(target, reference):

@@ -206,7 +206,8 @@ class BaseModel:
         speed = np.hypot(v[..., 0], v[..., 1])
         psi = np.arctan2(v[..., 1], v[..., 0])
         forward = diff(psi, current)
-        backward = diff(psi + np.pi, current)
+        # psi + pi, wrapped, differenced: forward shifted by pi into [-pi, pi)
+        backward = np.where(forward < 0.0, forward + np.pi, forward - np.pi)
         use_back = np.abs(backward) < np.abs(forward)
         delta = np.where(use_back, backward, forward)
         moving = speed > 1e-9
@@ -244,6 +245,34 @@ class BaseModel:
         along = np.cos(psi) * v[..., 0] + np.sin(psi) * v[..., 1]
         wheel = (along - self.d_w * (t[..., 2:3] + steer_rate)) / self.r
         return wheel + self.coupling * steer_rate
+
+    def icm_steering(self, phi: float, theta: float, phi_dot: float, theta_dot: float):
+        """Return ``(ux, uy, steer_rate, rho_max)`` for one ICM state: the loop's fast path.
+
+        ``(ux, uy)`` (N,) are the axis velocities per unit rho (their direction is eq 9's
+        steering angle), ``steer_rate`` (N,) is eq 10 (inf on a steering axis) and
+        ``rho_max`` the drive-limited rho of :meth:`max_rho`.  Scalars in, one pass of numpy.
+        """
+        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        sd = st / self.d_max
+        ux = ct * cp - sd * self.y
+        uy = ct * sp + sd * self.x
+        cd = ct / self.d_max
+        dux = -ct * sp * phi_dot + (-st * cp * theta_dot) - cd * theta_dot * self.y
+        duy = ct * cp * phi_dot + (-st * sp * theta_dot) + cd * theta_dot * self.x
+        norm2 = ux * ux + uy * uy
+        with np.errstate(divide='ignore', invalid='ignore'):
+            steer_rate = (ux * duy - uy * dux) / norm2
+        speed = np.sqrt(norm2)
+        rho_max = self.config.max_drive_rate * self.r / (
+            float(speed.max()) + abs(self.d_w) * abs(sd))
+        return ux, uy, steer_rate, rho_max
+
+    def icm_drive_rates(self, rho: float, theta: float, ux, uy, steer_angle, steer_rate):
+        """Return eq 11's drive rates for rho times the unit axis velocities (ux, uy)."""
+        along = rho * (np.cos(steer_angle) * ux + np.sin(steer_angle) * uy)
+        omega = rho * math.sin(theta) / self.d_max
+        return (along - self.d_w * (omega + steer_rate)) / self.r + self.coupling * steer_rate
 
     def wheel_rates(self, steer_rate, drive_rate) -> np.ndarray:
         """Return the wheels' own rolling rates (rad/s) from motor rates (coupling removed)."""

@@ -60,65 +60,69 @@ class WheelModulePlant:
         self.config = config or PlantConfig()
         n = base.n_wheels
         self.n = n
-        self.state = state.copy() if state is not None else WheelState.zeros(n)
+        state = state if state is not None else WheelState.zeros(n)
+        # motors stacked: steer 0..N-1, drive N..2N-1
+        self._position = np.concatenate([state.steer_angle, state.drive_angle]).astype(float)
+        self._rate = np.concatenate([state.steer_rate, state.drive_rate]).astype(float)
         self.time = 0.0
         self.rate_max = np.concatenate([np.full(n, base.max_steer_rate),
                                         np.full(n, base.max_drive_rate)])
         self.accel_max = np.concatenate([np.full(n, base.max_steer_accel),
                                          np.full(n, base.max_drive_accel)])
+        self._inv_accel = 1.0 / self.accel_max
         self._pending: deque = deque()
-        self._active: WheelCommand | None = None
+        self._active_rate = None          # (2N,) commanded rates of the active command
+        self._active_ref = None           # (N,) commanded steer angles at activation
         self._active_since = 0.0
         self._last_command_time = -np.inf
-        #: integration steps in which a motor's demand was beyond its rate or acceleration
-        self.clipped_steps = 0
-        self.steps = 0
+
+    @property
+    def state(self) -> WheelState:
+        """Return a copy of the current wheel states."""
+        n = self.n
+        return WheelState(self._position[:n].copy(), self._rate[:n].copy(),
+                          self._position[n:].copy(), self._rate[n:].copy())
 
     def command(self, cmd: WheelCommand) -> None:
         """Give a command now; it takes effect ``delay`` seconds later."""
-        self._pending.append((self.time + self.config.delay, cmd))
+        rate = np.concatenate([cmd.steer_rate, cmd.drive_rate]).astype(float)
+        self._pending.append((self.time + self.config.delay, rate,
+                              np.array(cmd.steer_angle, dtype=float)))
         self._last_command_time = self.time
 
     def advance(self, duration: float) -> WheelState:
         """Integrate ``duration`` seconds and return the wheel states at the end."""
         end = self.time + duration
         step = self.config.step
+        pending = self._pending
         while self.time < end - 1e-12:
-            while self._pending and self._pending[0][0] <= self.time + 1e-12:
-                _, self._active = self._pending.popleft()
+            while pending and pending[0][0] <= self.time + 1e-12:
+                _, self._active_rate, self._active_ref = pending.popleft()
                 self._active_since = self.time
             t_next = min(end, self.time + step)
-            if self._pending and self._pending[0][0] < t_next - 1e-12:
-                t_next = self._pending[0][0]
+            if pending and pending[0][0] < t_next - 1e-12:
+                t_next = pending[0][0]
             self._integrate(t_next - self.time)
             self.time = t_next
         return self.state
 
-    def _demand(self) -> np.ndarray:
-        """Return the rate demand of every motor (steer then drive) for the next step."""
-        n, s = self.n, self.state
-        cmd = self._active
-        timed_out = self.time - self._last_command_time > self.config.command_timeout
-        if cmd is None or timed_out:
-            return np.zeros(2 * n)
-        ref = cmd.steer_angle + cmd.steer_rate * (self.time - self._active_since)
-        steer = cmd.steer_rate + self.config.steer_position_gain * (ref - s.steer_angle)
-        return np.concatenate([steer, cmd.drive_rate])
-
     def _integrate(self, duration: float) -> None:
-        """Integrate one step of constant demand."""
+        """Integrate one step of constant demand (closed-form rate ramps, see :func:`ramp`)."""
         if duration <= 0.0:
             return
-        n, s = self.n, self.state
-        demand = self._demand()
-        limited = np.clip(demand, -self.rate_max, self.rate_max)
-        rate = np.concatenate([s.steer_rate, s.drive_rate])
-        new_rate, distance = ramp(rate, limited, self.accel_max, duration)
-        self.steps += 1
-        reach = np.abs(limited - rate) > self.accel_max * duration * (1 + 1e-9)
-        if np.any(limited != demand) or np.any(reach):
-            self.clipped_steps += 1
-        s.steer_rate = new_rate[:n]
-        s.drive_rate = new_rate[n:]
-        s.steer_angle = s.steer_angle + distance[:n]
-        s.drive_angle = s.drive_angle + distance[n:]
+        n = self.n
+        rate = self._rate
+        if (self._active_rate is None
+                or self.time - self._last_command_time > self.config.command_timeout):
+            demand = np.zeros(2 * n)
+        else:
+            demand = self._active_rate.copy()
+            ref = self._active_ref + demand[:n] * (self.time - self._active_since)
+            demand[:n] += self.config.steer_position_gain * (ref - self._position[:n])
+        limited = np.minimum(np.maximum(demand, -self.rate_max), self.rate_max)
+        delta = limited - rate
+        t_ramp = np.minimum(np.abs(delta) * self._inv_accel, duration)
+        new_rate = rate + np.copysign(self.accel_max, delta) * t_ramp
+        self._position = self._position + (0.5 * (rate + new_rate) * t_ramp
+                                           + new_rate * (duration - t_ramp))
+        self._rate = new_rate

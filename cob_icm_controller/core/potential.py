@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .angles import diff
+from .angles import diff, wrap_scalar
 from .base import ConfigError, _check_range
 
 
@@ -65,30 +65,28 @@ def repulsive_force(x, singular, gains: PotentialGains) -> np.ndarray:
     Inside r_0 each singularity pushes along the gradient of r_IS, away from itself; the
     magnitude is bounded at r_IS = 1e-9 so that the force stays finite on the point itself.
     """
-    x = np.asarray(x, dtype=float)
-    xe = x[..., None, :]
-    dphi = diff(xe[..., 0], singular[:, 0])
-    dtheta = xe[..., 1] - singular[:, 1]
+    x = np.asarray(x, dtype=float)[..., None, :]
+    dphi = diff(x[..., 0], singular[:, 0])
+    dtheta = x[..., 1] - singular[:, 1]
     r = np.maximum(np.sqrt((dphi / gains.a) ** 2 + (dtheta / gains.b) ** 2), 1e-9)
-    inside = r < gains.r_0
-    scale = np.where(inside, gains.eta * (1.0 / r - 1.0 / gains.r_0) / (r * r), 0.0)
-    # d r / d x = (dphi / a^2, dtheta / b^2) / r
-    fphi = scale * dphi / (gains.a ** 2 * r)
-    ftheta = scale * dtheta / (gains.b ** 2 * r)
-    return np.stack([fphi.sum(-1), ftheta.sum(-1)], axis=-1)
+    # eta (1/r - 1/r_0) / r^2 times d r / d x = (dphi / a^2, dtheta / b^2) / r
+    scale = np.maximum(gains.eta * (1.0 / r - 1.0 / gains.r_0), 0.0) / (r * r * r)
+    return np.stack([(scale * dphi).sum(-1) / gains.a ** 2,
+                     (scale * dtheta).sum(-1) / gains.b ** 2], axis=-1)
 
 
 def attractive_force(x, x_dot, x_target, gains: PotentialGains):
     """Return (F_T, x_dot_d, nu) of eq 19-21 for ICM x, its rate x_dot and target x_target.
 
-    The phi error is wrapped: the ICM is pulled the short way round.
+    All three are (phi, theta) pairs; the phi error is wrapped so that the ICM is pulled the
+    short way round.  Returns F_T and x_dot_d as arrays of shape (2,), nu as a float.
     """
-    x = np.asarray(x, dtype=float)
-    x_target = np.asarray(x_target, dtype=float)
-    error = np.stack([diff(x_target[..., 0], x[..., 0]), x_target[..., 1] - x[..., 1]], -1)
-    x_dot_d = gains.k_p / gains.k_nu * error                                  # eq 20
-    speed = np.linalg.norm(x_dot_d, axis=-1, keepdims=True)
-    with np.errstate(divide='ignore'):
-        nu = np.minimum(1.0, gains.v_max / np.where(speed > 0, speed, 1.0))    # eq 21
-    force = -gains.k_nu * (np.asarray(x_dot, dtype=float) - nu * x_dot_d)     # eq 19
-    return force, x_dot_d, nu[..., 0]
+    e_phi = wrap_scalar(float(x_target[0]) - float(x[0]))
+    e_theta = float(x_target[1]) - float(x[1])
+    gain = gains.k_p / gains.k_nu
+    d_phi, d_theta = gain * e_phi, gain * e_theta                               # eq 20
+    speed = math.hypot(d_phi, d_theta)
+    nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0                  # eq 21
+    force = np.array([-gains.k_nu * (float(x_dot[0]) - nu * d_phi),              # eq 19
+                      -gains.k_nu * (float(x_dot[1]) - nu * d_theta)])
+    return force, np.array([d_phi, d_theta]), nu

@@ -10,6 +10,7 @@ import numpy as np
 
 from .base import BaseConfig, BaseModel, WheelState
 from .controllers import ControllerConfig, make_controller
+from .controllers.common import limit_targets
 from .metrics import compute_metrics
 from .plant import PlantConfig, WheelModulePlant
 from .scenarios import Scenario
@@ -72,12 +73,12 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
            ('steer_angle_cmd', 'steer_rate_cmd', 'drive_rate_cmd',
             'steer_angle', 'steer_rate', 'drive_rate')}
     icm = np.empty((k_total, 3))
-    target_limited = np.empty((k_total, 3))
+    target_limited = limit_targets(model, scenario.targets)[index]
     debug = {name: np.empty((k_total, 2)) for name in ('error', 'force', 'velocity')}
     wall0 = time.perf_counter()
     next_report = wall0 + 2.0
+    state = plant.state
     for k in range(k_total):
-        state = plant.state
         cmd = ctrl.step(target[k], state)
         plant.command(cmd)
         state = plant.advance(dt)
@@ -88,7 +89,6 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
         out['steer_rate'][k] = state.steer_rate
         out['drive_rate'][k] = state.drive_rate
         icm[k] = ctrl.icm
-        target_limited[k] = ctrl.limited_target(target[k])
         for name in debug:
             debug[name][k] = ctrl.debug[name]
         if progress and (k & 255) == 0 and time.perf_counter() > next_report:

@@ -25,6 +25,17 @@ class ControllerConfig:
         _check_range('rho_accel_max', self.rho_accel_max, 0.0, 1e3, low_open=True)
 
 
+def limit_targets(model: BaseModel, targets) -> np.ndarray:
+    """Scale targets (..., 3) of (rho, phi, theta) to the drive limits along their own (phi, theta).
+
+    rho is clipped to [0, rho_max(phi, theta)]; the direction is never distorted.
+    """
+    targets = np.array(targets, dtype=float)
+    rho_max = model.max_rho(targets[..., 1], targets[..., 2])
+    targets[..., 0] = np.clip(targets[..., 0], 0.0, rho_max)
+    return targets
+
+
 class RhoControl:
     """rho controlled on its own: proportional with an acceleration limit."""
 
@@ -69,6 +80,8 @@ class Controller:
         self.theta_dot = 0.0
         self.last = WheelCommand.rest(np.zeros(n))
         self.debug = {'error': np.zeros(2), 'force': np.zeros(2), 'velocity': np.zeros(2)}
+        self._target_key = None
+        self._target_limited = np.zeros(3)
 
     @property
     def icm(self) -> np.ndarray:
@@ -77,9 +90,11 @@ class Controller:
 
     def limited_target(self, target) -> np.ndarray:
         """Scale a target (rho, phi, theta) down along its own (phi, theta) to the limits."""
-        rho, phi, theta = (float(v) for v in target)
-        rho_max = float(self.model.max_rho(phi, theta))
-        return np.array([min(max(rho, 0.0), rho_max), phi, theta])
+        key = (float(target[0]), float(target[1]), float(target[2]))
+        if key != self._target_key:
+            self._target_key = key
+            self._target_limited = limit_targets(self.model, np.array(key))
+        return self._target_limited
 
     def reset(self, measured: WheelState) -> None:
         """Start from the measured wheel states: no step in any set point."""

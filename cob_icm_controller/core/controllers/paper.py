@@ -6,7 +6,6 @@ import numpy as np
 
 from ..angles import wrap_scalar
 from ..base import WheelCommand, WheelState
-from ..icm import icm_to_twist
 from ..potential import attractive_force, repulsive_force
 from .common import Controller
 
@@ -49,18 +48,12 @@ class PaperController(Controller):
                       'force': force, 'velocity': x_dot.copy()}
         self.phi, self.theta = phi, theta
         self.phi_dot, self.theta_dot = float(x_dot[0]), float(x_dot[1])
-        rho = self.rho_control.step(rho_d, dt, float(self.model.max_rho(phi, theta)))
-        return self._set_points(rho, phi, theta, x_dot)
-
-    def _set_points(self, rho, phi, theta, x_dot) -> WheelCommand:
-        """Turn the ICM state into wheel set points (eq 9-11)."""
-        model = self.model
-        twist = icm_to_twist(rho, phi, theta, model.d_max)
-        axis_dir = model.axis_direction(phi, theta)             # rho-free: defined at rest
-        steer, _ = model.steer_angles(axis_dir, self.last.steer_angle)            # eq 9
-        steer_rate = model.steer_rates_icm(phi, theta, x_dot[0], x_dot[1])         # eq 10
+        ux, uy, steer_rate, rho_max = self.model.icm_steering(phi, theta, x_dot[0], x_dot[1])
+        rho = self.rho_control.step(rho_d, dt, rho_max)
+        steer, _ = self.model.steer_angles(np.stack([ux, uy], -1), self.last.steer_angle)  # eq 9
         # on a steering axis eq 10 is unbounded: ask for what the angle step needs
-        steer_rate = np.where(np.isfinite(steer_rate), steer_rate,
-                              (steer - self.last.steer_angle) / self.dt)
-        drive_rate = model.drive_rates(twist, steer, steer_rate)                  # eq 11
+        if not np.all(np.isfinite(steer_rate)):
+            steer_rate = np.where(np.isfinite(steer_rate), steer_rate,
+                                  (steer - self.last.steer_angle) / dt)
+        drive_rate = self.model.icm_drive_rates(rho, theta, ux, uy, steer, steer_rate)  # eq 11
         return self._command(steer, steer_rate, drive_rate)

@@ -1,0 +1,153 @@
+"""``cob-icm``: the user's command line (demo, sim, bench, record, replay, plot, info).
+
+Every subcommand answers bad arguments and unreadable files with one line on stderr and a
+non-zero exit, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+
+class CliError(Exception):
+    """A user-facing failure: printed as one line, exit status 1."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # noqa: D102 - argparse's hook
+        self.exit(2, f'{self.prog}: error: {message}\n')
+
+
+def _positive(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
+    return value
+
+
+def _json_default(value):
+    if hasattr(value, 'item'):
+        return value.item()
+    raise TypeError(f'not JSON serialisable: {value!r}')
+
+
+def print_json(obj) -> None:
+    """Print one JSON document on stdout (NaN and inf become null)."""
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+    print(json.dumps(clean(obj), default=_json_default), flush=True)
+
+
+METRIC_ORDER = ('controller', 'scenario', 'seed', 'sim_time', 'wall_time', 'cycles',
+                'max_steer_rate', 'p99_steer_rate', 'steer_rate_limit', 'steer_rate_violations',
+                'drive_rate_violations', 'min_icm_wheel_distance', 'max_slip', 'rms_slip',
+                'mean_settle_time', 'unsettled_targets', 'rms_twist_error')
+
+
+def format_metrics(metrics: dict) -> str:
+    """Return the metrics as aligned 'name  value' lines."""
+    lines = []
+    keys = [k for k in METRIC_ORDER if k in metrics] + \
+        [k for k in metrics if k not in METRIC_ORDER]
+    for key in keys:
+        value = metrics[key]
+        text = f'{value:.4g}' if isinstance(value, float) else str(value)
+        lines.append(f'  {key:<24} {text}')
+    return '\n'.join(lines)
+
+
+# ----------------------------------------------------------------- subcommands
+def cmd_sim(args) -> int:
+    """Run the closed loop without ROS and report the section-5 metrics."""
+    from .core.base import ConfigError
+    from .core.config import load_all
+    from .core.scenarios import make_scenario
+    from .core.sim import simulate
+    try:
+        base, ctrl_cfg, plant_cfg, params = load_all(args.config)
+        scenario = make_scenario(args.scenario, args.duration, args.seed)
+        rate = float(params.get('rate_hz', 20.0))
+        result = simulate(scenario, args.controller, base=base, controller_config=ctrl_cfg,
+                          plant_config=plant_cfg, rate_hz=rate, progress=True)
+    except (ConfigError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    if args.plot:
+        from .plots import plot_sim
+        written = plot_sim(result, args.plot)
+        print(f'figures: {", ".join(str(p) for p in written)}', file=sys.stderr)
+    if args.json:
+        print_json(result.metrics)
+    else:
+        print(f'{scenario.name} with controller {args.controller}:')
+        print(format_metrics(result.metrics))
+    return 0
+
+
+def _not_yet(name: str):
+    def run(args) -> int:
+        raise CliError(f'`cob-icm {name}` is not implemented yet')
+    return run
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Return the parser of ``cob-icm`` and its subcommands."""
+    from .core.controllers import CONTROLLERS
+    from .core.scenarios import SCENARIOS
+    parser = _Parser(prog='cob-icm', description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
+
+    p = sub.add_parser('sim', help='closed loop without ROS: controller core + plant')
+    p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS))
+    p.add_argument('--duration', type=_positive, help='s (scenario default if omitted)')
+    p.add_argument('--seed', type=int, default=None, help='random scenarios (default 1)')
+    p.add_argument('--controller', default='paper', choices=sorted(CONTROLLERS))
+    p.add_argument('--config', default=None,
+                   help='parameter file or layout name (default: config/cob3.yaml)')
+    p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
+    p.add_argument('--plot', metavar='DIR', help='write the paper-style figures into DIR')
+    p.set_defaults(func=cmd_sim)
+
+    for name, text in (('demo', 'controller, fake base and scenario in one process'),
+                       ('bench', 'every controller on every scenario, one table'),
+                       ('record', 'record live topics into a rosbag2 bag'),
+                       ('replay', 'republish a bag with its recorded timing'),
+                       ('plot', "the paper's figures from a recorded run"),
+                       ('info', 'topics, types, counts and duration of a bag')):
+        p = sub.add_parser(name, help=text + ' (not implemented yet)')
+        p.add_argument('rest', nargs=argparse.REMAINDER)
+        p.set_defaults(func=_not_yet(name))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run ``cob-icm``; return the exit status."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except CliError as exc:
+        print(f'cob-icm {args.command}: error: {exc}', file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print(f'cob-icm {args.command}: interrupted', file=sys.stderr)
+        return 130
+    except BrokenPipeError:
+        return 1
+
+
+if __name__ == '__main__':
+    sys.exit(main())
