@@ -377,7 +377,7 @@ class BaseModel:
         phi, theta = float(phi_grid[k]), float(theta_grid[k])
         step = np.array([np.pi / 36, np.pi / 36])
         best = float(c[k])
-        for _ in range(40):                             # pattern search refinement
+        for _ in range(400):                            # pattern search refinement
             improved = False
             for dphi, dtheta in ((1, 0), (-1, 0), (0, 1), (0, -1)):
                 p = phi + dphi * step[0]

@@ -1,0 +1,72 @@
+"""The wheel-module plant: limits, delay, timeout."""
+
+from hypothesis import given, strategies as st
+import numpy as np
+from numpy.testing import assert_allclose
+import pytest
+
+from cob_icm_controller.core.base import BaseConfig, WheelCommand
+from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant, ramp
+
+BASE = BaseConfig()
+wild = st.floats(-500.0, 500.0)
+commands = st.lists(st.tuples(st.lists(wild, min_size=4, max_size=4),
+                              st.lists(wild, min_size=4, max_size=4),
+                              st.lists(wild, min_size=4, max_size=4)),
+                    min_size=1, max_size=12)
+
+
+def _cmd(angle, steer_rate, drive_rate):
+    z = np.zeros(4)
+    return WheelCommand(np.array(angle), np.array(steer_rate), z, z, np.array(drive_rate), z)
+
+
+@given(commands, st.sampled_from([0.002, 0.01, 0.025]))
+def test_plant_rates_and_accelerations_never_exceed_limits(sequence, step):
+    plant = WheelModulePlant(BASE, PlantConfig(step=step))
+    previous = plant.state
+    for angle, steer_rate, drive_rate in sequence:
+        plant.command(_cmd(angle, steer_rate, drive_rate))
+        for _ in range(5):
+            state = plant.advance(0.01)
+            assert np.all(np.abs(state.steer_rate) <= BASE.max_steer_rate * (1 + 1e-12))
+            assert np.all(np.abs(state.drive_rate) <= BASE.max_drive_rate * (1 + 1e-12))
+            assert np.all(np.abs(state.steer_rate - previous.steer_rate)
+                          <= BASE.max_steer_accel * 0.01 * (1 + 1e-9))
+            assert np.all(np.abs(state.drive_rate - previous.drive_rate)
+                          <= BASE.max_drive_accel * 0.01 * (1 + 1e-9))
+            previous = state
+
+
+def test_ramp_is_exact_for_linear_profile():
+    rate, dist = ramp(np.array([0.0]), np.array([10.0]), np.array([100.0]), 0.2)
+    # 0.1 s ramp to 10 (0.5 rad), then 0.1 s at 10 (1 rad)
+    assert_allclose(rate, [10.0])
+    assert_allclose(dist, [1.5])
+
+
+def test_command_takes_effect_after_the_delay():
+    plant = WheelModulePlant(BASE, PlantConfig(delay=0.01, step=0.001))
+    plant.command(_cmd(np.zeros(4), np.zeros(4), np.full(4, 5.0)))
+    assert_allclose(plant.advance(0.0099).drive_rate, 0.0)
+    state = plant.advance(0.0101)            # 0.02 s in all: 0.01 s of acceleration
+    assert_allclose(state.drive_rate, BASE.max_drive_accel * 0.01, rtol=1e-6)
+
+
+def test_command_timeout_brakes_to_rest_within_limits():
+    plant = WheelModulePlant(BASE, PlantConfig(command_timeout=0.2))
+    plant.command(_cmd(np.zeros(4), np.zeros(4), np.full(4, 10.0)))
+    plant.advance(1.0)
+    # rate was reached, then commands stopped: 0.2 s after the last one it brakes
+    rates = [plant.advance(0.01).drive_rate[0] for _ in range(100)]
+    assert rates[-1] == pytest.approx(0.0, abs=1e-12)
+    steps = np.abs(np.diff(rates))
+    assert steps.max() <= BASE.max_drive_accel * 0.01 * (1 + 1e-9)
+
+
+def test_steering_tracks_commanded_angle():
+    plant = WheelModulePlant(BASE)
+    for _ in range(40):
+        plant.command(_cmd(np.full(4, 0.5), np.zeros(4), np.zeros(4)))
+        state = plant.advance(0.05)
+    assert_allclose(state.steer_angle, 0.5, atol=1e-3)
