@@ -6,6 +6,7 @@ import json
 import os
 import re
 import shutil
+import struct
 import threading
 import time
 from pathlib import Path
@@ -20,11 +21,13 @@ __all__ = [
     'BagWriter',
     'DEFAULT_CHUNK_SIZE',
     'DEFAULT_FLUSH_INTERVAL_S',
+    'cdr_length',
     'METADATA_VERSION',
     'default_qos_dict',
     'dump_yaml',
     'qos_to_dict',
     'qos_list_string',
+    'serialize',
 ]
 
 METADATA_VERSION = 9
@@ -160,6 +163,125 @@ def _qos_dicts(qos_profile: Any) -> list[dict[str, Any]]:
     if isinstance(qos_profile, (list, tuple)):
         return [p if isinstance(p, dict) else qos_to_dict(p) for p in qos_profile]
     return [qos_to_dict(qos_profile)]
+
+
+# ----------------------------------------------------------------------------------------
+# Exact CDR length of rclpy's serialization (its buffer can carry uninitialised slack)
+
+_CDR_SIZES = {
+    'boolean': 1, 'octet': 1, 'char': 1, 'int8': 1, 'uint8': 1,
+    'int16': 2, 'uint16': 2, 'short': 2, 'unsigned short': 2,
+    'int32': 4, 'uint32': 4, 'long': 4, 'unsigned long': 4, 'float': 4,
+    'int64': 8, 'uint64': 8, 'long long': 8, 'unsigned long long': 8, 'double': 8,
+}
+
+
+class _CdrWalkError(Exception):
+    """The CDR length could not be worked out (internal)."""
+
+
+def _nested_class(namespaced: Any) -> Any:
+    """Return the Python class of a rosidl NamespacedType."""
+    import importlib
+    module = importlib.import_module('.'.join(namespaced.namespaces))
+    return getattr(module, namespaced.name)
+
+
+def _cdr_layout(cls: Any, data: bytes) -> tuple[int, list[tuple[int, int]]]:
+    """Return (length, alignment gaps as (offset, size)) of a CDR message of class cls."""
+    from rosidl_parser import definition as d
+
+    if len(data) < 4 or data[0] != 0:
+        raise _CdrWalkError('no CDR encapsulation header')
+    u32 = struct.Struct('<I' if data[1] == 1 else '>I')
+    body = len(data) - 4
+    pos = 0
+    gaps: list[tuple[int, int]] = []
+
+    def align(size: int) -> None:
+        nonlocal pos
+        gap = (-pos) % size
+        if gap:
+            gaps.append((4 + pos, gap))
+            pos += gap
+
+    def count() -> int:
+        nonlocal pos
+        align(4)
+        if pos + 4 > body:
+            raise _CdrWalkError('data ends early')
+        (value,) = u32.unpack_from(data, 4 + pos)
+        pos += 4
+        return int(value)
+
+    def walk(type_: Any, repeat: int) -> None:
+        nonlocal pos
+        if repeat == 0:
+            return
+        if isinstance(type_, d.BasicType):
+            size = _CDR_SIZES.get(type_.typename)
+            if size is None:
+                raise _CdrWalkError(f'unsupported type {type_.typename}')
+            align(size)
+            pos += size * repeat
+        elif isinstance(type_, d.AbstractWString):
+            raise _CdrWalkError('wstring')
+        elif isinstance(type_, d.AbstractString):
+            for _ in range(repeat):
+                length = count()  # (read first: count() moves pos)
+                pos += length
+        elif isinstance(type_, d.NamespacedType):
+            nested = _nested_class(type_)
+            for _ in range(repeat):
+                struct_(nested)
+        elif isinstance(type_, d.Array):
+            walk(type_.value_type, repeat * type_.size)
+        elif isinstance(type_, d.AbstractSequence):
+            for _ in range(repeat):
+                length = count()
+                walk(type_.value_type, length)
+        else:
+            raise _CdrWalkError(f'unsupported type {type_!r}')
+        if pos > body:
+            raise _CdrWalkError('data ends early')
+
+    def struct_(message_cls: Any) -> None:
+        nonlocal pos
+        slots = getattr(message_cls, 'SLOT_TYPES', None)
+        if slots is None:
+            raise _CdrWalkError(f'{message_cls!r} has no SLOT_TYPES')
+        if not slots:
+            pos += 1  # an empty message carries one uint8 placeholder
+        for slot in slots:
+            walk(slot, 1)
+
+    struct_(cls)
+    if pos > body:
+        raise _CdrWalkError('data ends early')
+    return 4 + pos, gaps
+
+
+def cdr_length(cls: Any, data: bytes) -> int:
+    """Return the number of bytes a CDR-serialized message of class cls really occupies."""
+    return _cdr_layout(cls, data)[0]
+
+
+def serialize(message: Any) -> bytes:
+    """Return a message's CDR bytes: no trailing slack, alignment padding zeroed.
+
+    rclpy's buffer can be longer than the data and its padding bytes are not
+    initialised; both are cleaned so that a bag holds only the message.
+    """
+    from rclpy.serialization import serialize_message
+    data = bytes(serialize_message(message))
+    try:
+        length, gaps = _cdr_layout(type(message), data)
+    except (_CdrWalkError, ImportError, AttributeError):
+        return data
+    clean = bytearray(data[:length])
+    for offset, size in gaps:
+        clean[offset:offset + size] = bytes(size)
+    return bytes(clean)
 
 
 # ----------------------------------------------------------------------------------------
@@ -436,9 +558,8 @@ class BagWriter:
             raise BagError(
                 f"a {actual} message cannot be written to topic '{info.name}' of type "
                 f'{info.type_name}')
-        from rclpy.serialization import serialize_message
         try:
-            return bytes(serialize_message(message))
+            return serialize(message)
         except Exception as err:
             raise BagError(f"cannot serialize {actual} for '{info.name}': {err}") from None
 

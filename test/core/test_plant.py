@@ -38,11 +38,24 @@ def test_plant_rates_and_accelerations_never_exceed_limits(sequence, step):
             previous = state
 
 
-def test_ramp_is_exact_for_linear_profile():
+def test_ramp_changes_rate_linearly_within_its_reach():
     rate, dist = ramp(np.array([0.0]), np.array([10.0]), np.array([100.0]), 0.2)
-    # 0.1 s ramp to 10 (0.5 rad), then 0.1 s at 10 (1 rad)
-    assert_allclose(rate, [10.0])
-    assert_allclose(dist, [1.5])
+    assert_allclose(rate, [10.0])              # reachable: linear 0 -> 10 over 0.2 s
+    assert_allclose(dist, [1.0])
+    rate, dist = ramp(np.array([0.0]), np.array([10.0]), np.array([10.0]), 0.2)
+    assert_allclose(rate, [2.0])               # clipped at 10 rad/s^2
+    assert_allclose(dist, [0.2])
+
+
+def test_reference_within_limits_is_followed_exactly():
+    # a steering segment accelerating at 50 rad/s^2 from rest: within the 100 rad/s^2 limit
+    plant = WheelModulePlant(BASE, PlantConfig(delay=0.0, step=0.01))
+    z = np.zeros(4)
+    plant.command(WheelCommand(z, z, np.full(4, 50.0), z, z, np.full(4, 10.0)))
+    state = plant.advance(0.1)
+    assert_allclose(state.steer_rate, 5.0, atol=1e-12)
+    assert_allclose(state.steer_angle, 0.5 * 50.0 * 0.1 ** 2, atol=1e-12)
+    assert_allclose(state.drive_rate, 1.0, atol=1e-12)
 
 
 def test_command_takes_effect_after_the_delay():
