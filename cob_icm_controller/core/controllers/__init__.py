@@ -5,10 +5,12 @@ from __future__ import annotations
 from .common import Controller, ControllerConfig, RhoControl
 from .direct import DirectController
 from .paper import PaperController
+from .sphere import SphereController, SphereGains
 
 CONTROLLERS = {
     'paper': PaperController,
     'direct': DirectController,
+    'sphere': SphereController,
 }
 
 
@@ -24,4 +26,4 @@ def make_controller(name: str, model, config: ControllerConfig | None = None,
 
 
 __all__ = ['CONTROLLERS', 'Controller', 'ControllerConfig', 'DirectController',
-           'PaperController', 'RhoControl', 'make_controller']
+           'PaperController', 'RhoControl', 'SphereController', 'SphereGains', 'make_controller']

@@ -1,0 +1,380 @@
+"""Past the paper: the ICM on the unit sphere, limits by construction, redundancy used.
+
+The ICM is the unit vector ``n`` of the normalised twist ``(v_x, v_y, omega d_max) / rho``:
+pure rotation is an ordinary point (the poles), distances are geodesic, and the 2N singular
+configurations are the unit vectors of the wheel axes (eq 13 in vector form).  The twist is
+``rho n`` with rho signed, so ``(rho, n)`` and ``(-rho, -n)`` are the same motion: of the
+target and its antipode the controller takes the one it can reach sooner, and the wheels
+flip their drive direction instead of turning half a revolution.
+
+Each cycle plans one trajectory segment per motor (angle, rate, acceleration) that starts
+where the previous one ended, so a plant that honours accelerations follows it exactly:
+
+1. a velocity field on the sphere: the geodesic towards the target (capped speed), with each
+   singular point's neighbourhood an obstacle whose approach component is turned aside
+   (so a target straight behind it is reached round the side, no saddle) and never entered
+   (the next position is predicted: no dive at a finite step);
+2. the next ICM velocity and rho are chosen on the segment from "keep the wheels' rates" to
+   "what the field asks" as far as every wheel's steer rate, steer acceleration, drive rate
+   and drive acceleration allow (each is linear in the velocity and in rho: the largest
+   feasible step is found in closed form);
+3. a final clip to the limits, which the planning makes a no-op in practice and which makes
+   the limits hold for every command whatever happens (counted in ``clipped_cycles``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+
+import numpy as np
+
+from ..base import WheelCommand, WheelState, _check_range
+from .common import Controller
+
+
+@dataclass(frozen=True)
+class SphereGains:
+    """Tuning of the sphere controller (rad on the unit sphere, s)."""
+
+    k_att: float = 10.0           # 1/s, geodesic attraction
+    v_max: float = 3.0 * math.pi  # rad/s, ICM speed cap on the sphere
+    clearance: float = 0.12       # rad, keep-out radius round each singular point
+    influence: float = 0.35       # rad, where the obstacle starts to bend the path
+    push: float = 20.0            # 1/s, push back out if ever inside the keep-out radius
+    # near a singular point the steering a given ICM speed needs grows like 1/distance and
+    # its rate of change like 1/distance^2: the speed is capped at k_near * distance so the
+    # wheels can always still turn the ICM aside within their acceleration
+    k_near: float = 6.0           # 1/s
+    headroom: float = 0.9         # fraction of the drive-rate limit rho may use
+    # moving the ICM changes the wheel speeds (rho times the gradient of eq 11): this
+    # fraction of each drive's acceleration is what the ICM motion may use; the rest is
+    # for rho and for the steering coupling
+    turn_share: float = 0.5
+    margin: float = 0.995         # fraction of each limit the planner uses
+
+    def __post_init__(self) -> None:
+        """Validate every value."""
+        _check_range('sphere_k_att', self.k_att, 0.0, 1e3, low_open=True)
+        _check_range('sphere_v_max', self.v_max, 0.0, 1e3, low_open=True)
+        _check_range('sphere_clearance', self.clearance, 0.0, 1.0)
+        _check_range('sphere_influence', self.influence, self.clearance, 1.5, low_open=True)
+        _check_range('sphere_push', self.push, 0.0, 1e3)
+        _check_range('sphere_margin', self.margin, 0.5, 1.0)
+        _check_range('sphere_k_near', self.k_near, 0.0, 1e3, low_open=True)
+        _check_range('sphere_headroom', self.headroom, 0.1, 1.0)
+        _check_range('sphere_turn_share', self.turn_share, 0.05, 0.95)
+
+
+def _unit(v):
+    return v / math.sqrt(float(v @ v))
+
+
+def _exp(n, v, dt):
+    """Move from unit vector n along tangent velocity v for dt (the sphere's exponential map)."""
+    speed = math.sqrt(float(v @ v))
+    angle = speed * dt
+    if angle < 1e-12:
+        return n
+    out = math.cos(angle) * n + math.sin(angle) * (v / speed)
+    return out / math.sqrt(float(out @ out))
+
+
+def _basis(n):
+    """Return an orthonormal basis (3, 2) of the tangent plane at n."""
+    a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    e1 = _unit(a - (a @ n) * n)
+    return np.column_stack([e1, np.cross(n, e1)])
+
+
+def _largest_step(lo, hi, base, step):
+    """Return the largest lambda in [0, 1] with lo <= base + lambda step <= hi (all rows).
+
+    If no lambda satisfies every row, the one with the smallest worst violation is
+    returned.  The second value says whether the answer is feasible.
+    """
+    with np.errstate(divide='ignore', invalid='ignore'):
+        a1 = (lo - base) / step
+        a2 = (hi - base) / step
+    moving = np.abs(step) > 1e-15
+    lower = np.where(moving, np.minimum(a1, a2), -np.inf)
+    upper = np.where(moving, np.maximum(a1, a2), np.inf)
+    still_ok = moving | ((base >= lo - 1e-12) & (base <= hi + 1e-12))
+    lam_lo, lam_hi = max(0.0, float(lower.max())), min(1.0, float(upper.min()))
+    if still_ok.all() and lam_lo <= lam_hi:
+        return lam_hi, True
+    candidates = np.concatenate([[0.0, 1.0], np.clip(lower[moving], 0, 1),
+                                 np.clip(upper[moving], 0, 1)])
+    values = base[None, :] + candidates[:, None] * step[None, :]
+    violation = np.maximum(lo - values, values - hi).max(axis=1)
+    return float(candidates[int(np.argmin(violation))]), False
+
+
+class SphereController(Controller):
+    """The ICM on the unit sphere with wheel limits respected by construction."""
+
+    name = 'sphere'
+
+    def __init__(self, model, config, dt) -> None:
+        """Set up; the singular points are the 2N unit vectors of the wheel axes."""
+        super().__init__(model, config, dt)
+        self.gains = config.sphere
+        self.singular = model.singular_unit_vectors()
+        c = model.config
+        m = self.gains.margin
+        self.s_max, self.s_acc = c.max_steer_rate * m, c.max_steer_accel * m
+        self.d_max_rate, self.d_acc = c.max_drive_rate * m, c.max_drive_accel * m
+        self.h = model.coupling - model.d_w / model.r   # drive rate per steer rate
+        self.n = np.array([1.0, 0.0, 0.0])
+        self.n_dot = np.zeros(3)
+        self.rho = 0.0
+        self.psi = np.zeros(model.n)        # the plan's wheel state at the segment start
+        self.w_s = np.zeros(model.n)
+        self.w_d = np.zeros(model.n)
+        self.drive_angle = np.zeros(model.n)
+        self.aligning = False
+        self._choice_key = None
+        self._choice = (0.0, self.n)
+        self.clipped_cycles = 0
+        self.infeasible_cycles = 0
+
+    # ------------------------------------------------------------------ state
+    @property
+    def icm(self) -> np.ndarray:
+        """Return the ICM as (rho >= 0, phi, theta) of the twist rho n."""
+        return np.array([abs(self.rho), self.phi, self.theta])
+
+    def _update_angles(self) -> None:
+        """Set (phi, theta) from the twist direction sign(rho) n, phi kept at the poles."""
+        n = self.n if self.rho >= 0.0 else -self.n
+        self.theta = math.asin(max(-1.0, min(1.0, float(n[2]))))
+        if math.hypot(n[0], n[1]) > 1e-9:
+            self.phi = math.atan2(n[1], n[0])
+
+    def reset(self, measured: WheelState) -> None:
+        """Start from the measured wheels: track at once if they agree, else align first."""
+        model = self.model
+        phi, theta, err = model.fit_icm(measured.steer_angle)
+        self.phi, self.theta = phi, theta
+        ct = math.cos(theta)
+        self.n = np.array([ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)])
+        self.n_dot = np.zeros(3)
+        twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
+        tn = np.array([twist[0], twist[1], twist[2] * model.d_max])
+        self.rho = float(tn @ self.n)
+        self.psi = measured.steer_angle.astype(float).copy()
+        self.w_s = np.clip(measured.steer_rate.astype(float), -self.s_max, self.s_max)
+        self.w_d = np.clip(measured.drive_rate.astype(float), -self.d_max_rate, self.d_max_rate)
+        self.drive_angle = measured.drive_angle.astype(float).copy()
+        self.aligning = err > 1e-3
+        self.rho_control.rho = abs(self.rho)
+        self.last = WheelCommand(self.psi.copy(), self.w_s.copy(), np.zeros(model.n),
+                                 self.drive_angle.copy(), self.w_d.copy(), np.zeros(model.n))
+
+    # --------------------------------------------------------------- geometry
+    def _wheel_terms(self, n):
+        """Return (ux, uy, Q, W) at n.
+
+        ``(ux, uy)`` (N,) are the axis velocities per unit rho; ``Q`` (N, 3) maps an ICM
+        velocity to steering rates (eq 10 on the sphere); ``W`` (N, 3) maps it to the rate
+        of change of |u_i|, the wheel speed per unit rho (eq 12's geometric part).
+        """
+        model = self.model
+        ux = n[0] - n[2] * model.y / model.d_max
+        uy = n[1] + n[2] * model.x / model.d_max
+        norm2 = ux * ux + uy * uy
+        q = np.column_stack([-uy, ux, (ux * model.x + uy * model.y) / model.d_max])
+        w = np.column_stack([ux, uy, (uy * model.x - ux * model.y) / model.d_max])
+        return ux, uy, q / norm2[:, None], w / np.sqrt(norm2)[:, None]
+
+    def _steer_angles(self, ux, uy):
+        """Return the steering angles nearest the plan's current ones, and the drive signs."""
+        angle, sign = self.model.steer_angles(np.stack([ux, uy], -1), self.psi)
+        return angle, sign
+
+    # --------------------------------------------------------------- guidance
+    def _field(self, n, target, target_rho_zero: bool):
+        """Return the ICM velocity (tangent at n) the field asks for."""
+        g = self.gains
+        c = max(-1.0, min(1.0, float(n @ target)))
+        alpha = math.acos(c)
+        v = np.zeros(3)
+        if alpha > 1e-9:
+            t = target - c * n
+            v = min(g.v_max, g.k_att * alpha) * t / math.sqrt(float(t @ t))
+        closest = math.acos(max(-1.0, min(1.0, float(np.max(self.singular @ n)))))
+        speed = math.sqrt(float(v @ v))
+        cap = g.k_near * closest
+        if speed > cap:
+            v = v * (cap / speed)
+        for s in self.singular:
+            cs = max(-1.0, min(1.0, float(n @ s)))
+            delta = math.acos(cs)
+            if delta >= g.influence:
+                continue
+            d = s - cs * n
+            norm = math.sqrt(float(d @ d))
+            if norm < 1e-12:
+                continue
+            d /= norm
+            w = min(1.0, (g.influence - delta) / (g.influence - g.clearance))
+            approach = float(v @ d)
+            if approach > 0.0:
+                v = v - w * approach * d
+                # a target beyond the obstacle is reached round its side, not never
+                target_delta = math.acos(max(-1.0, min(1.0, float(target @ s))))
+                if target_delta > g.clearance:
+                    side = np.cross(n, d)
+                    sign = 1.0 if float(v @ side) >= 0.0 else -1.0
+                    v = v + w * approach * sign * side
+            if delta < g.clearance:
+                v = v - g.push * (g.clearance - delta) * d
+        return v
+
+    def _choose_target(self, rho_t, n_t):
+        """Return the signed (rho, n) of the target or its antipode, whichever is sooner."""
+        rho_acc = self.d_acc * self.model.r
+        c = max(-1.0, min(1.0, float(self.n @ n_t)))
+        best = None
+        for sign in (1.0, -1.0):
+            alpha = math.acos(sign * c)
+            time = max(alpha / self.gains.v_max, abs(sign * rho_t - self.rho) / rho_acc)
+            if best is None or time < best[0] - 1e-9:
+                best = (time, sign * rho_t, sign * n_t)
+        return best[1], best[2]
+
+    # ------------------------------------------------------------------- step
+    def step(self, target, measured: WheelState | None = None) -> WheelCommand:
+        """Plan one segment towards target (rho, phi, theta) and return its start."""
+        rho_t, phi_t, theta_t = self.limited_target(target)
+        ct = math.cos(theta_t)
+        n_t = np.array([ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)])
+        if self.aligning:
+            return self._align_step()
+        key = (rho_t, phi_t, theta_t)
+        if key != self._choice_key:          # decide once per target: no chattering
+            self._choice_key = key
+            self._choice = self._choose_target(rho_t, n_t)
+        return self._track_step(*self._choice)
+
+    def _track_step(self, rho_t, n_t) -> WheelCommand:
+        """One cycle of normal tracking."""
+        dt = self.dt
+        n = self.n
+        # predicted next ICM (trapezoid over the segment, refined once)
+        n_next = _exp(n, self.n_dot, dt)
+        n_dot_new = self._plan(n_next, rho_t, n_t)[0]
+        n_next = _exp(n, 0.5 * (self.n_dot + n_dot_new), dt)
+        n_dot_new, rho_new, psi_new, w_s_new, w_d_new = self._plan(n_next, rho_t, n_t)
+        return self._emit(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)
+
+    def _plan(self, n_next, rho_t, n_t):
+        """Choose the ICM velocity and rho at n_next within every wheel limit."""
+        dt = self.dt
+        model = self.model
+        basis = _basis(n_next)
+        ux, uy, q, w = self._wheel_terms(n_next)
+        qb = q @ basis                                    # steer rates per tangent coords
+        psi_new, sign = self._steer_angles(ux, uy)
+        g = (sign * np.hypot(ux, uy) - model.d_w * n_next[2] / model.d_max) / model.r
+        # drive-rate change per unit rho and ICM velocity, over the next cycle
+        gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
+        turn = self.gains.turn_share * self.d_acc
+        # what the field asks, and what keeps the wheels' rates (least squares)
+        v_field = self._field(n_next, n_t, rho_t == 0.0)
+        y_d = basis.T @ v_field
+        # slow down to turn: the rho at which the field's ICM speed fits the drives
+        need = float(np.max(np.abs(gb @ y_d)))
+        if need * abs(rho_t) > turn:
+            rho_t = math.copysign(turn / need, rho_t)
+        y_0 = np.linalg.lstsq(qb, self.w_s, rcond=None)[0]
+        s_lo = np.maximum(-self.s_max, self.w_s - self.s_acc * dt)
+        s_hi = np.minimum(self.s_max, self.w_s + self.s_acc * dt)
+        d_lo = np.maximum(-self.d_max_rate, self.w_d - self.d_acc * dt)
+        d_hi = np.minimum(self.d_max_rate, self.w_d + self.d_acc * dt)
+        rho = self.rho
+        # 1. the ICM velocity, rho held
+        base_s, step_s = qb @ y_0, qb @ (y_d - y_0)
+        base_t, step_t = rho * (gb @ y_0), rho * (gb @ (y_d - y_0))
+        lam, ok = _largest_step(np.concatenate([s_lo, d_lo, np.full(model.n, -turn)]),
+                                np.concatenate([s_hi, d_hi, np.full(model.n, turn)]),
+                                np.concatenate([base_s, rho * g + self.h * base_s, base_t]),
+                                np.concatenate([step_s, self.h * step_s, step_t]))
+        if not ok:
+            self.infeasible_cycles += 1
+        y = y_0 + lam * (y_d - y_0)
+        w_s_new = qb @ y
+        # 2. rho towards its target with the steering fixed, leaving the drives headroom
+        #    for the next cycle's steering
+        room = self.d_max_rate * self.gains.headroom
+        base_d = rho * g + self.h * w_s_new
+        lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
+                                (rho_t - rho) * g)
+        if ok:
+            rho_new = rho + lam * (rho_t - rho)
+        else:
+            # rho must give way to stay within the drives: towards zero, as little as
+            # the drive accelerations allow
+            lam, _ = _largest_step(d_lo, d_hi, base_d, -rho * g)
+            rho_new = rho - lam * rho
+        w_d_new = rho_new * g + self.h * w_s_new
+        return basis @ y, rho_new, psi_new, w_s_new, w_d_new
+
+    def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new) -> WheelCommand:
+        """Command the segment from the plan's current wheel state to the new one."""
+        dt = self.dt
+        # limits hold for every command, whatever the planning achieved
+        w_s_new, w_d_new, clipped = self._clip(w_s_new, w_d_new)
+        if clipped:
+            self.clipped_cycles += 1
+        cmd = WheelCommand(self.psi.copy(), self.w_s.copy(), (w_s_new - self.w_s) / dt,
+                           self.drive_angle.copy(), self.w_d.copy(), (w_d_new - self.w_d) / dt)
+        self.drive_angle = self.drive_angle + 0.5 * (self.w_d + w_d_new) * dt
+        self.psi, self.w_s, self.w_d = psi_new, w_s_new, w_d_new
+        self.n, self.n_dot, self.rho = n_next, n_dot_new, float(rho_new)
+        self.rho_control.rho = abs(self.rho)
+        self._update_angles()
+        self.debug = {'error': np.zeros(2), 'force': np.zeros(2),
+                      'velocity': np.array([float(np.linalg.norm(n_dot_new)), 0.0])}
+        self.last = cmd
+        return cmd
+
+    def _clip(self, w_s_new, w_d_new):
+        """Clip new rates to the rate limits and to one step of acceleration."""
+        c = self.model.config
+        dt = self.dt
+        s = np.clip(w_s_new, self.w_s - c.max_steer_accel * dt, self.w_s + c.max_steer_accel * dt)
+        s = np.clip(s, -c.max_steer_rate, c.max_steer_rate)
+        d = np.clip(w_d_new, self.w_d - c.max_drive_accel * dt, self.w_d + c.max_drive_accel * dt)
+        d = np.clip(d, -c.max_drive_rate, c.max_drive_rate)
+        clipped = bool(np.any(np.abs(s - w_s_new) > 1e-9) or np.any(np.abs(d - w_d_new) > 1e-9))
+        return s, d, clipped
+
+    # -------------------------------------------------------------- alignment
+    def _align_step(self) -> WheelCommand:
+        """Bring inconsistent measured wheels to the fitted configuration, base at rest."""
+        dt = self.dt
+        ux, uy, _ = self._wheel_terms(self.n)
+        goal, _ = self._steer_angles(ux, uy)
+        err = goal - self.psi
+        # time-optimal approach within the acceleration: rate sqrt(2 a |err|), a margin
+        want = np.sign(err) * np.minimum(self.s_max,
+                                         np.sqrt(2.0 * self.s_acc * 0.8 * np.abs(err)))
+        w_s_new = np.clip(want, self.w_s - self.s_acc * dt, self.w_s + self.s_acc * dt)
+        # the drives cancel the turning contact point and coupling: no scrub, base at rest;
+        # any measured motion is braked
+        rho_acc = self.d_acc * self.model.r * 0.5
+        rho_new = math.copysign(max(0.0, abs(self.rho) - rho_acc * dt), self.rho)
+        w_d_new = np.clip(self.h * w_s_new, self.w_d - self.d_acc * dt, self.w_d + self.d_acc * dt)
+        psi_next = self.psi + 0.5 * (self.w_s + w_s_new) * dt
+        done = bool(np.all(np.abs(goal - psi_next) < 1e-3) and np.all(np.abs(w_s_new) < 0.05))
+        if done:
+            psi_next = goal
+            w_s_new = np.zeros(self.model.n)
+            w_d_new = np.zeros(self.model.n)
+            self.aligning = False
+            rho_new = 0.0
+        return self._emit(self.n, np.zeros(3), rho_new, psi_next, w_s_new, w_d_new)
+
+
+__all__ = ['SphereController', 'SphereGains']
