@@ -124,7 +124,7 @@ def _decompress(chunk: Any) -> bytes:
         raise _Corrupt('chunk size does not match its header')
     if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
         raise _Corrupt('chunk CRC mismatch')
-    return data
+    return bytes(data)
 
 
 @dataclass
@@ -193,7 +193,7 @@ class _McapFile:
 def _read_at(handle: Any, offset: int, size: int) -> bytes:
     """Read exactly size bytes at offset or raise _Corrupt."""
     handle.seek(offset)
-    data = handle.read(size)
+    data = bytes(handle.read(size))
     if len(data) != size:
         raise _Corrupt('file ends early')
     return data
@@ -311,32 +311,40 @@ def _read_summary(mfile: _McapFile, handle: Any, data_start: int) -> bool:
 
 
 def _scan(mfile: _McapFile, handle: Any, data_start: int) -> None:
-    """Fill mfile by reading records in order, stopping where the file stops being intact."""
+    """Fill mfile by reading records in order, up to where the file stops being intact.
+
+    A chunk whose contents are damaged (CRC, compression) but whose record framing is
+    intact is skipped; any other damage ends the scan.
+    """
     mfile.recovered = True
     size = mfile.size
+    notes: list[str] = []
     pos = data_start
     while True:
         if pos + 9 > size:
-            if pos != size:
-                mfile.problem = f'file cut short at byte {pos}'
-            else:
-                mfile.problem = 'file has no summary (not closed)'
-            return
+            notes.append(f'file cut short at byte {pos}' if pos != size
+                         else 'file has no summary (not closed)')
+            break
         head = _read_at(handle, pos, 9)
         opcode = head[0]
         (length,) = struct.unpack_from('<Q', head, 1)
         if length > size - pos - 9:
-            mfile.problem = f'record at byte {pos} cut short'
-            return
+            notes.append(f'record at byte {pos} cut short')
+            break
+        if opcode in (_OP_DATA_END, _OP_FOOTER):
+            notes.append('summary section unreadable')
+            break
         try:
-            if opcode in (_OP_DATA_END, _OP_FOOTER):
-                mfile.problem = 'summary unreadable'
-                return
             if opcode == _OP_CHUNK:
-                compression, messages = _chunk_contents(mfile, _read_at(handle, pos + 9, length))
+                try:
+                    compression, messages = _chunk_contents(
+                        mfile, _read_at(handle, pos + 9, length))
+                except (_Corrupt, BagError) as err:
+                    notes.append(f'skipped damaged chunk at byte {pos} ({err})')
+                    messages = []
                 kept = [m for m in messages if m[2] in mfile.channels]
                 if kept:
-                    for log_time, _, channel_id, _ in kept:
+                    for _, _, channel_id, _ in kept:
                         mfile.counts[channel_id] = mfile.counts.get(channel_id, 0) + 1
                     mfile.note_time(kept[0][0])
                     mfile.note_time(kept[-1][0])
@@ -358,9 +366,10 @@ def _scan(mfile: _McapFile, handle: Any, data_start: int) -> None:
             elif opcode == _OP_METADATA:
                 _load_metadata_record(mfile, _read_at(handle, pos + 9, length))
         except _Corrupt as err:
-            mfile.problem = f'damaged record at byte {pos}: {err}'
-            return
+            notes.append(f'damaged record at byte {pos}: {err}')
+            break
         pos += 9 + length
+    mfile.problem = '; '.join(notes)
 
 
 def _open_mcap(path: Path) -> _McapFile:
@@ -556,14 +565,14 @@ class BagReader:
                     node = yaml.safe_load(text)
                     if isinstance(node, dict) and isinstance(node.get('ros_distro'), str):
                         if node['ros_distro']:
-                            return node['ros_distro']
+                            return str(node['ros_distro'])
                 except Exception:
                     pass
         return ''
 
     @property
     def compression(self) -> str:
-        """Return the chunk compression(s) used: 'none', 'zstd', 'lz4' or a comma list."""
+        """Return the chunk compression in use: 'none', 'zstd', 'lz4' or a comma list."""
         found = set().union(*(f.compressions for f in self._files))
         return ', '.join(sorted(found)) if found else 'none'
 

@@ -175,90 +175,113 @@ _CDR_SIZES = {
     'int64': 8, 'uint64': 8, 'long long': 8, 'unsigned long long': 8, 'double': 8,
 }
 
+# A layout plan is a tuple of steps, one per field:
+#   (_BASIC, size, n)  n primitives of `size` bytes (aligned to size)
+#   (_STRING, n)       n strings (uint32 length incl. NUL, then the bytes)
+#   (_STRUCT, plan, n) n nested messages
+#   (_SEQUENCE, step)  a uint32 count, then `step` repeated count times
+_BASIC, _STRING, _STRUCT, _SEQUENCE = range(4)
+_PLANS: dict[Any, tuple[Any, ...]] = {}
+_serialize_message: Any = None
+
 
 class _CdrWalkError(Exception):
     """The CDR length could not be worked out (internal)."""
 
 
-def _nested_class(namespaced: Any) -> Any:
-    """Return the Python class of a rosidl NamespacedType."""
+def _step(type_: Any, n: int) -> tuple[Any, ...]:
+    """Return the plan step for n values of a rosidl type."""
     import importlib
-    module = importlib.import_module('.'.join(namespaced.namespaces))
-    return getattr(module, namespaced.name)
+
+    from rosidl_parser import definition as d
+    if isinstance(type_, d.BasicType):
+        size = _CDR_SIZES.get(type_.typename)
+        if size is None:
+            raise _CdrWalkError(f'unsupported type {type_.typename}')
+        return (_BASIC, size, n)
+    if isinstance(type_, d.AbstractWString):
+        raise _CdrWalkError('wstring')
+    if isinstance(type_, d.AbstractString):
+        return (_STRING, n)
+    if isinstance(type_, d.NamespacedType):
+        module = importlib.import_module('.'.join(type_.namespaces))
+        return (_STRUCT, _plan(getattr(module, type_.name)), n)
+    if isinstance(type_, d.Array):
+        inner = _step(type_.value_type, 1)
+        if inner[0] == _SEQUENCE:
+            raise _CdrWalkError('array of sequences')
+        return inner[:-1] + (inner[-1] * type_.size * n,)
+    if isinstance(type_, d.AbstractSequence):
+        if n != 1:
+            raise _CdrWalkError('array of sequences')
+        return (_SEQUENCE, _step(type_.value_type, 1))
+    raise _CdrWalkError(f'unsupported type {type_!r}')
+
+
+def _plan(cls: Any) -> tuple[Any, ...]:
+    """Return (and cache) the layout plan of a message class."""
+    plan = _PLANS.get(cls)
+    if plan is None:
+        slots = getattr(cls, 'SLOT_TYPES', None)
+        if slots is None:
+            raise _CdrWalkError(f'{cls!r} has no SLOT_TYPES')
+        # an empty message carries one uint8 placeholder
+        plan = tuple(_step(t, 1) for t in slots) or ((_BASIC, 1, 1),)
+        _PLANS[cls] = plan
+    return plan
 
 
 def _cdr_layout(cls: Any, data: bytes) -> tuple[int, list[tuple[int, int]]]:
     """Return (length, alignment gaps as (offset, size)) of a CDR message of class cls."""
-    from rosidl_parser import definition as d
-
     if len(data) < 4 or data[0] != 0:
         raise _CdrWalkError('no CDR encapsulation header')
-    u32 = struct.Struct('<I' if data[1] == 1 else '>I')
-    body = len(data) - 4
-    pos = 0
+    unpack = struct.Struct('<I' if data[1] == 1 else '>I').unpack_from
+    end = len(data)
     gaps: list[tuple[int, int]] = []
+    # positions are absolute; alignment is relative to the end of the 4-byte header
 
-    def align(size: int) -> None:
-        nonlocal pos
-        gap = (-pos) % size
-        if gap:
-            gaps.append((4 + pos, gap))
-            pos += gap
-
-    def count() -> int:
-        nonlocal pos
-        align(4)
-        if pos + 4 > body:
-            raise _CdrWalkError('data ends early')
-        (value,) = u32.unpack_from(data, 4 + pos)
-        pos += 4
-        return int(value)
-
-    def walk(type_: Any, repeat: int) -> None:
-        nonlocal pos
-        if repeat == 0:
-            return
-        if isinstance(type_, d.BasicType):
-            size = _CDR_SIZES.get(type_.typename)
-            if size is None:
-                raise _CdrWalkError(f'unsupported type {type_.typename}')
-            align(size)
-            pos += size * repeat
-        elif isinstance(type_, d.AbstractWString):
-            raise _CdrWalkError('wstring')
-        elif isinstance(type_, d.AbstractString):
-            for _ in range(repeat):
-                length = count()  # (read first: count() moves pos)
-                pos += length
-        elif isinstance(type_, d.NamespacedType):
-            nested = _nested_class(type_)
-            for _ in range(repeat):
-                struct_(nested)
-        elif isinstance(type_, d.Array):
-            walk(type_.value_type, repeat * type_.size)
-        elif isinstance(type_, d.AbstractSequence):
-            for _ in range(repeat):
-                length = count()
-                walk(type_.value_type, length)
+    def run(step: tuple[Any, ...], pos: int, repeat: int) -> int:
+        kind = step[0]
+        if kind == _BASIC:
+            size = step[1]
+            count = step[2] * repeat
+            if count:
+                gap = -(pos - 4) % size
+                if gap:
+                    gaps.append((pos, gap))
+                pos += gap + size * count
+        elif kind == _STRING:
+            for _ in range(step[1] * repeat):
+                gap = -(pos - 4) % 4
+                if gap:
+                    gaps.append((pos, gap))
+                pos += gap
+                if pos + 4 > end:
+                    raise _CdrWalkError('data ends early')
+                pos += 4 + unpack(data, pos)[0]
+        elif kind == _STRUCT:
+            plan = step[1]
+            for _ in range(step[2] * repeat):
+                for inner in plan:
+                    pos = run(inner, pos, 1)
         else:
-            raise _CdrWalkError(f'unsupported type {type_!r}')
-        if pos > body:
+            for _ in range(repeat):
+                gap = -(pos - 4) % 4
+                if gap:
+                    gaps.append((pos, gap))
+                pos += gap
+                if pos + 4 > end:
+                    raise _CdrWalkError('data ends early')
+                count = unpack(data, pos)[0]
+                pos = run(step[1], pos + 4, count)
+        if pos > end:
             raise _CdrWalkError('data ends early')
+        return pos
 
-    def struct_(message_cls: Any) -> None:
-        nonlocal pos
-        slots = getattr(message_cls, 'SLOT_TYPES', None)
-        if slots is None:
-            raise _CdrWalkError(f'{message_cls!r} has no SLOT_TYPES')
-        if not slots:
-            pos += 1  # an empty message carries one uint8 placeholder
-        for slot in slots:
-            walk(slot, 1)
-
-    struct_(cls)
-    if pos > body:
-        raise _CdrWalkError('data ends early')
-    return 4 + pos, gaps
+    pos = 4
+    for step in _plan(cls):
+        pos = run(step, pos, 1)
+    return pos, gaps
 
 
 def cdr_length(cls: Any, data: bytes) -> int:
@@ -272,12 +295,17 @@ def serialize(message: Any) -> bytes:
     rclpy's buffer can be longer than the data and its padding bytes are not
     initialised; both are cleaned so that a bag holds only the message.
     """
-    from rclpy.serialization import serialize_message
-    data = bytes(serialize_message(message))
+    global _serialize_message
+    if _serialize_message is None:
+        from rclpy.serialization import serialize_message
+        _serialize_message = serialize_message
+    data = bytes(_serialize_message(message))
     try:
         length, gaps = _cdr_layout(type(message), data)
     except (_CdrWalkError, ImportError, AttributeError):
         return data
+    if not gaps:
+        return data if length == len(data) else data[:length]
     clean = bytearray(data[:length])
     for offset, size in gaps:
         clean[offset:offset + size] = bytes(size)

@@ -143,7 +143,8 @@ def assert_same_fields(expected: Any, actual: Any, path: str = 'msg') -> None:
     if isinstance(expected, (list, tuple, array.array)) or type(expected).__name__ == 'ndarray':
         exp_items = list(expected)
         act_items = list(actual)
-        assert len(exp_items) == len(act_items), f'{path}: length {len(act_items)} != {len(exp_items)}'
+        assert len(exp_items) == len(act_items), (
+            f'{path}: length {len(act_items)} != {len(exp_items)}')
         for k, (e, a) in enumerate(zip(exp_items, act_items)):
             assert_same_fields(e, a, f'{path}[{k}]')
         return
@@ -170,4 +171,3 @@ def write_bag(path: Path, stream: list[tuple[str, str, int, Any]], **options: An
             writer.add_topic(topic, type_name)
         for topic, _, log_time, message in stream:
             writer.write(topic, message, log_time)
-

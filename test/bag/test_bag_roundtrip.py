@@ -253,6 +253,17 @@ def test_qos_profile_forms(tmp_path: Path) -> None:
                            '    nsec: 5\n  lifespan:\n    sec: 9223372036\n'
                            '    nsec: 854775807\n  liveliness: manual_by_topic\n')
     assert qos_list_string([qos_to_dict(QoSProfile(depth=10))]) == DEFAULT_QOS_STRING
+    from rclpy.duration import Infinite
+    discovered = QoSProfile(  # what graph discovery reports for a publisher
+        history=HistoryPolicy.UNKNOWN, depth=0, deadline=Infinite, lifespan=Infinite,
+        liveliness=LivelinessPolicy.AUTOMATIC, liveliness_lease_duration=Infinite)
+    assert qos_list_string([qos_to_dict(discovered)]) == (
+        '- history: unknown\n  depth: 0\n  reliability: reliable\n  durability: volatile\n'
+        '  deadline:\n    sec: 9223372036\n    nsec: 854775807\n'
+        '  lifespan:\n    sec: 9223372036\n    nsec: 854775807\n'
+        '  liveliness: automatic\n'
+        '  liveliness_lease_duration:\n    sec: 9223372036\n    nsec: 854775807\n'
+        '  avoid_ros_namespace_conventions: false')
     assert qos_list_string([]) == '[]'
     with BagWriter(tmp_path / 'qos') as writer:
         writer.add_topic('/a', 'geometry_msgs/msg/Twist', profile)
@@ -336,7 +347,7 @@ def test_writer_refuses_bad_use(tmp_path: Path) -> None:
 def test_bag_recorded_elsewhere_by_rosbags(
         tmp_path: Path, version: int, compressed: bool) -> None:
     """A bag written by rosbags' own writer (metadata v8 or v9) reads with BagReader."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
+    from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
     from rosbags.typesys import Stores, get_typestore
 
     typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -347,7 +358,7 @@ def test_bag_recorded_elsewhere_by_rosbags(
     path = tmp_path / 'elsewhere'
     writer = Writer(path, version=version, storage_plugin=StoragePlugin.MCAP)
     if compressed:
-        writer.set_compression(Writer.CompressionMode.STORAGE, Writer.CompressionFormat.ZSTD)
+        writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
     expected = []
     with writer:
         twist_conn = writer.add_connection('/cmd_vel', 'geometry_msgs/msg/Twist',
