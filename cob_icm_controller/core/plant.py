@@ -75,6 +75,10 @@ class WheelModulePlant:
         self._active = None            # (angle, rate, accel) lists of the active segment
         self._active_since = 0.0
         self._last_command_time = -np.inf
+        #: integration steps in which some motor could not follow its demand (a command
+        #: beyond a rate or acceleration limit, or a jump the motor needed time for)
+        self.clipped_steps = 0
+        self.steps = 0
 
     @property
     def state(self) -> WheelState:
@@ -123,6 +127,7 @@ class WheelModulePlant:
             tau0 = self.time - self._active_since
             tau1 = tau0 + h
             gain = self.config.steer_position_gain
+        clipped = False
         for i in range(2 * n):
             if stopped:
                 demand = 0.0
@@ -133,16 +138,18 @@ class WheelModulePlant:
                     demand += gain * (ref - position[i])
             limit = rate_max[i]
             if demand > limit:
-                demand = limit
+                demand, clipped = limit, True
             elif demand < -limit:
-                demand = -limit
-            reach = accel_max[i] * h
+                demand, clipped = -limit, True
+            reach = accel_max[i] * h * (1.0 + 1e-9)
             r0 = rate[i]
             change = demand - r0
             if change > reach:
-                change = reach
+                change, clipped = reach, True
             elif change < -reach:
-                change = -reach
+                change, clipped = -reach, True
             r1 = r0 + change
             position[i] += 0.5 * (r0 + r1) * h
             rate[i] = r1
+        self.steps += 1
+        self.clipped_steps += clipped

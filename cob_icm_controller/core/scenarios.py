@@ -58,10 +58,59 @@ def random_targets(duration: float | None = None, seed: int | None = 1,
     return Scenario('random', times, targets, duration, seed)
 
 
+def _piecewise(name, times, targets, duration, seed=None) -> Scenario:
+    return Scenario(name, np.array(times, dtype=float), np.array(targets, dtype=float),
+                    duration, seed)
+
+
+def rotation(duration: float | None = None, seed: int | None = None) -> Scenario:
+    """Rotation on the spot, left then right: the pole of the (phi, theta) plane."""
+    h = np.pi / 2
+    return _piecewise('rotation', [0.0, 0.5, 3.5, 6.5],
+                      [[0, 0, 0], [1, 0, h], [1, 0, -h], [0, 0, -h]],
+                      8.0 if duration is None else duration)
+
+
+def reversal(duration: float | None = None, seed: int | None = None) -> Scenario:
+    """Target reversals: forward then backward, a left turn then the same turn reversed."""
+    return _piecewise('reversal', [0.0, 0.5, 3.0, 5.5, 8.0, 10.5],
+                      [[0, 0, 0], [1, 0, 0], [1, np.pi, 0], [1, 0, 0.8],
+                       [1, np.pi, -0.8], [0, np.pi, -0.8]],
+                      12.0 if duration is None else duration)
+
+
+def behind(duration: float | None = None, seed: int | None = None) -> Scenario:
+    """Targets straight behind a singular region: the paper's saddle point.
+
+    The path from theta = 0.5 to theta = 1.5 at the phi of a singular point (eq 13, wheel
+    bl of Care-O-bot 3 at phi = 0.904) runs through the middle of that point's region.
+    """
+    phi_s = 0.9039
+    return _piecewise('behind', [0.0, 0.5, 3.5, 7.0, 10.5],
+                      [[0, phi_s, 0.5], [1, phi_s, 0.5], [1, phi_s, 1.5],
+                       [1, phi_s, 0.5], [0, phi_s, 0.5]],
+                      12.0 if duration is None else duration)
+
+
+def stop_go(duration: float | None = None, seed: int | None = None) -> Scenario:
+    """Stop-and-go: drive, stop, set off in another direction, as a person at a joystick."""
+    return _piecewise('stop_go', [0.0, 0.5, 2.5, 3.5, 5.5, 6.5, 8.5, 9.5],
+                      [[0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 1.2, 0.3], [0, 1.2, 0.3],
+                       [1, -2.0, -0.6], [0, -2.0, -0.6], [0.6, 2.5, 1.5]],
+                      11.0 if duration is None else duration)
+
+
 SCENARIOS = {
     'fig8': fig8,
     'random': random_targets,
+    'rotation': rotation,
+    'reversal': reversal,
+    'behind': behind,
+    'stop_go': stop_go,
 }
+
+#: the scenarios ``cob-icm bench`` runs, in its order
+STANDARD = ('fig8', 'random', 'rotation', 'reversal', 'behind', 'stop_go')
 
 
 def make_scenario(name: str, duration: float | None = None,

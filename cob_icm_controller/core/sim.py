@@ -109,6 +109,7 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                               target_limited=target_limited, target_index=index,
                               target_times=scenario.times)
     metrics.update({'sim_time': k_total * dt, 'wall_time': wall, 'cycles': k_total,
+                    'plant_clipped_steps': plant.clipped_steps,
                     'controller': controller, 'scenario': scenario.name,
                     'seed': scenario.seed})
     return SimResult(log, metrics, scenario, model, controller_config)

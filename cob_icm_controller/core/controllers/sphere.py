@@ -80,11 +80,20 @@ def _exp(n, v, dt):
     return out / math.sqrt(float(out @ out))
 
 
+def _cross(a, b):
+    """Return the cross product of two 3-vectors (np.cross is slow on tiny arrays)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
+                     a[0] * b[1] - a[1] * b[0]])
+
+
 def _basis(n):
     """Return an orthonormal basis (3, 2) of the tangent plane at n."""
     a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
     e1 = _unit(a - (a @ n) * n)
-    return np.column_stack([e1, np.cross(n, e1)])
+    out = np.empty((3, 2))
+    out[:, 0] = e1
+    out[:, 1] = _cross(n, e1)
+    return out
 
 
 def _largest_step(lo, hi, base, step):
@@ -127,6 +136,7 @@ class SphereController(Controller):
         self.h = model.coupling - model.d_w / model.r   # drive rate per steer rate
         self.n = np.array([1.0, 0.0, 0.0])
         self.n_dot = np.zeros(3)
+        self.n_dot_prev = np.zeros(3)
         self.rho = 0.0
         self.psi = np.zeros(model.n)        # the plan's wheel state at the segment start
         self.w_s = np.zeros(model.n)
@@ -159,6 +169,7 @@ class SphereController(Controller):
         ct = math.cos(theta)
         self.n = np.array([ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)])
         self.n_dot = np.zeros(3)
+        self.n_dot_prev = np.zeros(3)
         twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
         tn = np.array([twist[0], twist[1], twist[2] * model.d_max])
         self.rho = float(tn @ self.n)
@@ -183,9 +194,14 @@ class SphereController(Controller):
         ux = n[0] - n[2] * model.y / model.d_max
         uy = n[1] + n[2] * model.x / model.d_max
         norm2 = ux * ux + uy * uy
-        q = np.column_stack([-uy, ux, (ux * model.x + uy * model.y) / model.d_max])
-        w = np.column_stack([ux, uy, (uy * model.x - ux * model.y) / model.d_max])
-        return ux, uy, q / norm2[:, None], w / np.sqrt(norm2)[:, None]
+        q = np.empty((model.n, 3))
+        q[:, 0], q[:, 1] = -uy / norm2, ux / norm2
+        q[:, 2] = (ux * model.x + uy * model.y) / (model.d_max * norm2)
+        norm = np.sqrt(norm2)
+        w = np.empty((model.n, 3))
+        w[:, 0], w[:, 1] = ux / norm, uy / norm
+        w[:, 2] = (uy * model.x - ux * model.y) / (model.d_max * norm)
+        return ux, uy, q, w
 
     def _steer_angles(self, ux, uy):
         """Return the steering angles nearest the plan's current ones, and the drive signs."""
@@ -202,16 +218,16 @@ class SphereController(Controller):
         if alpha > 1e-9:
             t = target - c * n
             v = min(g.v_max, g.k_att * alpha) * t / math.sqrt(float(t @ t))
-        closest = math.acos(max(-1.0, min(1.0, float(np.max(self.singular @ n)))))
+        cos_all = self.singular @ n
+        closest = math.acos(max(-1.0, min(1.0, float(cos_all.max()))))
         speed = math.sqrt(float(v @ v))
         cap = g.k_near * closest
         if speed > cap:
             v = v * (cap / speed)
-        for s in self.singular:
-            cs = max(-1.0, min(1.0, float(n @ s)))
+        for j in np.flatnonzero(cos_all > math.cos(g.influence)):
+            s = self.singular[j]
+            cs = min(1.0, float(cos_all[j]))
             delta = math.acos(cs)
-            if delta >= g.influence:
-                continue
             d = s - cs * n
             norm = math.sqrt(float(d @ d))
             if norm < 1e-12:
@@ -224,7 +240,7 @@ class SphereController(Controller):
                 # a target beyond the obstacle is reached round its side, not never
                 target_delta = math.acos(max(-1.0, min(1.0, float(target @ s))))
                 if target_delta > g.clearance:
-                    side = np.cross(n, d)
+                    side = _cross(n, d)
                     sign = 1.0 if float(v @ side) >= 0.0 else -1.0
                     v = v + w * approach * sign * side
             if delta < g.clearance:
@@ -261,10 +277,11 @@ class SphereController(Controller):
         """One cycle of normal tracking."""
         dt = self.dt
         n = self.n
-        # predicted next ICM (trapezoid over the segment, refined once)
-        n_next = _exp(n, self.n_dot, dt)
-        n_dot_new = self._plan(n_next, rho_t, n_t)[0]
-        n_next = _exp(n, 0.5 * (self.n_dot + n_dot_new), dt)
+        # the next ICM: trapezoid over the segment, the new velocity predicted from the
+        # last change (the planned one follows within a cycle; the angle difference that
+        # is left is third order and the steering motors' angle feedback takes it)
+        n_dot_pred = 2.0 * self.n_dot - self.n_dot_prev
+        n_next = _exp(n, 0.5 * (self.n_dot + n_dot_pred), dt)
         n_dot_new, rho_new, psi_new, w_s_new, w_d_new = self._plan(n_next, rho_t, n_t)
         return self._emit(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)
 
@@ -287,7 +304,11 @@ class SphereController(Controller):
         need = float(np.max(np.abs(gb @ y_d)))
         if need * abs(rho_t) > turn:
             rho_t = math.copysign(turn / need, rho_t)
-        y_0 = np.linalg.lstsq(qb, self.w_s, rcond=None)[0]
+        m = qb.T @ qb                                     # 2x2 normal equations
+        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
+        r = qb.T @ self.w_s
+        y_0 = (np.array([m[1, 1] * r[0] - m[0, 1] * r[1], m[0, 0] * r[1] - m[1, 0] * r[0]])
+               / det if abs(det) > 1e-12 else np.zeros(2))
         s_lo = np.maximum(-self.s_max, self.w_s - self.s_acc * dt)
         s_hi = np.minimum(self.s_max, self.w_s + self.s_acc * dt)
         d_lo = np.maximum(-self.d_max_rate, self.w_d - self.d_acc * dt)
@@ -306,7 +327,9 @@ class SphereController(Controller):
         w_s_new = qb @ y
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
-        room = self.d_max_rate * self.gains.headroom
+        # (blended by how fast the field asks the ICM to move, so that it does not toggle)
+        turning = min(1.0, math.sqrt(float(y_d @ y_d)) / 0.5)
+        room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
         base_d = rho * g + self.h * w_s_new
         lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
                                 (rho_t - rho) * g)
@@ -331,6 +354,7 @@ class SphereController(Controller):
                            self.drive_angle.copy(), self.w_d.copy(), (w_d_new - self.w_d) / dt)
         self.drive_angle = self.drive_angle + 0.5 * (self.w_d + w_d_new) * dt
         self.psi, self.w_s, self.w_d = psi_new, w_s_new, w_d_new
+        self.n_dot_prev = self.n_dot
         self.n, self.n_dot, self.rho = n_next, n_dot_new, float(rho_new)
         self.rho_control.rho = abs(self.rho)
         self._update_angles()
