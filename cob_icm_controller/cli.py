@@ -97,6 +97,36 @@ def cmd_sim(args) -> int:
     return 0
 
 
+def cmd_demo(args) -> int:
+    """Run controller, fake base and scenario player on ROS; report the topic-measured metrics."""
+    try:
+        from .ros.demo import DemoError, run_demo
+    except ImportError as exc:
+        raise CliError(f'ROS 2 (rclpy) is not available: {exc}; install with '
+                       "pip install '.[ros]' or source a Jazzy workspace") from None
+    try:
+        result = run_demo(args.scenario, duration=args.duration, seed=args.seed,
+                          controller=args.controller, out=args.out, fast=args.fast,
+                          config=args.config, progress=True)
+    except DemoError as exc:
+        raise CliError(str(exc)) from None
+    m = result.metrics
+    mode = 'simulated time, lockstep' if args.fast else 'real time'
+    print(f'{m["scenario"]} with controller {m["controller"]} through icm_controller + '
+          f'fake_base ({mode}): {m["cycles"]} cycles, {m["sim_time"]:.4g} s in '
+          f'{m["wall_time"]:.3g} s wall; metrics measured on the topics:')
+    print(format_metrics(m))
+    if result.bag is not None:
+        print(f'bag: {result.bag} ({result.messages} messages)')
+    else:
+        print('bag: not written (cob_icm_controller.bag.writer is not available)')
+    if result.figures:
+        print(f'figures: {result.figures[0].parent}/ ({len(result.figures)} PNG)')
+    if args.json:
+        print_json({**m, 'bag': str(result.bag) if result.bag else None})
+    return 0
+
+
 def _not_yet(name: str):
     def run(args) -> int:
         raise CliError(f'`cob-icm {name}` is not implemented yet')
@@ -121,8 +151,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--plot', metavar='DIR', help='write the paper-style figures into DIR')
     p.set_defaults(func=cmd_sim)
 
-    for name, text in (('demo', 'controller, fake base and scenario in one process'),
-                       ('bench', 'every controller on every scenario, one table'),
+    p = sub.add_parser('demo', help='icm_controller, fake_base and scenario_player in one '
+                       'process on ROS 2; metrics measured on the topics, bag and figures')
+    p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS))
+    p.add_argument('--duration', type=_positive, help='s (scenario default if omitted)')
+    p.add_argument('--seed', type=int, default=None, help='random scenarios (default 1)')
+    p.add_argument('--controller', default=None, choices=sorted(CONTROLLERS),
+                   help='controller core (default: the parameter file\'s)')
+    p.add_argument('--out', default='runs', metavar='DIR',
+                   help='bag and figures go to DIR/<run-name>/ (default runs/)')
+    p.add_argument('--fast', action='store_true',
+                   help='simulated time, as fast as possible (default: real time)')
+    p.add_argument('--json', action='store_true',
+                   help='print the metrics as one JSON object, last on stdout')
+    p.add_argument('--config', default=None,
+                   help='parameter file or layout name (default: config/cob3.yaml)')
+    p.set_defaults(func=cmd_demo)
+
+    for name, text in (('bench', 'every controller on every scenario, one table'),
                        ('record', 'record live topics into a rosbag2 bag'),
                        ('replay', 'republish a bag with its recorded timing'),
                        ('plot', "the paper's figures from a recorded run"),

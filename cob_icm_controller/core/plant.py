@@ -141,13 +141,15 @@ class WheelModulePlant:
                 demand, clipped = limit, True
             elif demand < -limit:
                 demand, clipped = -limit, True
-            reach = accel_max[i] * h * (1.0 + 1e-9)
+            reach = accel_max[i] * h
             r0 = rate[i]
             change = demand - r0
             if change > reach:
-                change, clipped = reach, True
+                clipped = clipped or change > reach * (1.0 + 1e-9)
+                change = reach
             elif change < -reach:
-                change, clipped = -reach, True
+                clipped = clipped or change < -reach * (1.0 + 1e-9)
+                change = -reach
             r1 = r0 + change
             position[i] += 0.5 * (r0 + r1) * h
             rate[i] = r1
