@@ -1,0 +1,90 @@
+"""``cob-icm bench``: every controller on every standard scenario, same plant, one table."""
+
+from __future__ import annotations
+
+from concurrent.futures import ProcessPoolExecutor
+import os
+import sys
+import time
+
+from .config import load_all
+from .controllers import CONTROLLERS
+from .scenarios import STANDARD, make_scenario
+from .sim import simulate
+
+COLUMNS = (('layout', '{}'), ('scenario', '{}'), ('controller', '{}'),
+           ('steer_rate_violations', '{:d}'), ('drive_rate_violations', '{:d}'),
+           ('max_steer_rate', '{:.2f}'), ('p99_steer_rate', '{:.2f}'),
+           ('min_icm_wheel_distance', '{:.3f}'), ('max_slip', '{:.4f}'),
+           ('rms_slip', '{:.4f}'), ('mean_settle_time', '{:.3f}'),
+           ('unsettled_targets', '{:d}'), ('rms_twist_error', '{:.3f}'),
+           ('plant_clipped_steps', '{:d}'), ('wall_time', '{:.1f}'))
+HEADERS = {'steer_rate_violations': 'steer_viol', 'drive_rate_violations': 'drive_viol',
+           'max_steer_rate': 'max_wS', 'p99_steer_rate': 'p99_wS',
+           'min_icm_wheel_distance': 'min_icm_d', 'mean_settle_time': 'settle_s',
+           'unsettled_targets': 'unsettled', 'rms_twist_error': 'rms_err',
+           'plant_clipped_steps': 'clipped', 'wall_time': 'wall_s'}
+
+
+def _job(job):
+    layout, scenario_name, controller, duration, seed = job
+    base, ctrl_cfg, plant_cfg, params = load_all(layout)
+    scenario = make_scenario(scenario_name, duration, seed)
+    result = simulate(scenario, controller, base=base, controller_config=ctrl_cfg,
+                      plant_config=plant_cfg, rate_hz=float(params.get('rate_hz', 20.0)))
+    metrics = dict(result.metrics)
+    metrics['layout'] = layout
+    return metrics
+
+
+def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
+              random_duration: float = 7200.0, seed: int = 1, jobs: int | None = None,
+              progress: bool = True) -> list[dict]:
+    """Run the grid and return one metrics dict per (layout, scenario, controller)."""
+    controllers = tuple(controllers or sorted(CONTROLLERS))
+    grid = [(layout, s, c, random_duration if s == 'random' else None, seed)
+            for layout in layouts for s in scenarios for c in controllers]
+    for layout in layouts:
+        load_all(layout)                         # fail early on a bad layout name
+    jobs = jobs or min(len(grid), os.cpu_count() or 1)
+    results = [None] * len(grid)
+    t0 = time.perf_counter()
+    # the long random runs first, so that both cores stay busy to the end
+    order = sorted(range(len(grid)), key=lambda i: grid[i][1] != 'random')
+    with ProcessPoolExecutor(max_workers=jobs) as pool:
+        futures = {pool.submit(_job, grid[i]): i for i in order}
+        done = 0
+        for future in _as_completed(futures):
+            i = futures[future]
+            results[i] = future.result()
+            done += 1
+            if progress:
+                print(f'\rbench: {done}/{len(grid)} runs, {time.perf_counter() - t0:5.0f} s',
+                      end='' if sys.stderr.isatty() else '\n', file=sys.stderr, flush=True)
+    if progress and sys.stderr.isatty():
+        print(file=sys.stderr)
+    return results
+
+
+def _as_completed(futures):
+    from concurrent.futures import as_completed
+    return as_completed(futures)
+
+
+def format_table(rows: list[dict]) -> str:
+    """Return the results as an aligned plain-text table (Markdown-compatible)."""
+    names = [name for name, _ in COLUMNS]
+    cells = [[HEADERS.get(n, n) for n in names]]
+    for row in rows:
+        line = []
+        for name, fmt in COLUMNS:
+            value = row.get(name)
+            line.append('—' if value is None else fmt.format(value))
+        cells.append(line)
+    widths = [max(len(r[i]) for r in cells) for i in range(len(names))]
+    out = []
+    for k, r in enumerate(cells):
+        out.append('| ' + ' | '.join(c.ljust(w) for c, w in zip(r, widths)) + ' |')
+        if k == 0:
+            out.append('|' + '|'.join('-' * (w + 2) for w in widths) + '|')
+    return '\n'.join(out)
