@@ -127,6 +127,34 @@ def cmd_demo(args) -> int:
     return 0
 
 
+def cmd_bench(args) -> int:
+    """Run every controller on every standard scenario and print one table."""
+    from .core.base import ConfigError
+    from .core.bench import format_table, run_bench
+    try:
+        rows = run_bench(layouts=args.layouts, scenarios=args.scenarios,
+                         controllers=args.controllers, random_duration=args.random_duration,
+                         seed=args.seed, jobs=args.jobs)
+    except (ConfigError, ValueError) as exc:
+        raise CliError(str(exc)) from None
+    if args.json:
+        print_json(rows)
+    else:
+        print(format_table(rows))
+    return 0
+
+
+def _csv(choices):
+    def parse(text: str):
+        items = [t for t in text.split(',') if t]
+        bad = [t for t in items if choices is not None and t not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f'unknown {", ".join(bad) or "(empty)"}; choose from {", ".join(choices)}')
+        return items
+    return parse
+
+
 def _not_yet(name: str):
     def run(args) -> int:
         raise CliError(f'`cob-icm {name}` is not implemented yet')
@@ -168,8 +196,22 @@ def build_parser() -> argparse.ArgumentParser:
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.set_defaults(func=cmd_demo)
 
-    for name, text in (('bench', 'every controller on every scenario, one table'),
-                       ('record', 'record live topics into a rosbag2 bag'),
+    from .core.scenarios import STANDARD
+    p = sub.add_parser('bench', help='every controller on every standard scenario, one table')
+    p.add_argument('--json', action='store_true', help='print one JSON list of metrics')
+    p.add_argument('--layouts', type=_csv(None), default=['cob3'],
+                   help='comma-separated layouts or .yaml files (default cob3; '
+                        'tri3 and hex6 ship too)')
+    p.add_argument('--scenarios', type=_csv(sorted(SCENARIOS)), default=list(STANDARD))
+    p.add_argument('--controllers', type=_csv(sorted(CONTROLLERS)),
+                   default=sorted(CONTROLLERS))
+    p.add_argument('--random-duration', type=_positive, default=7200.0,
+                   help="s of the random scenario (default 7200, the paper's 2 h)")
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--jobs', type=int, default=None, help='parallel runs (default: cores)')
+    p.set_defaults(func=cmd_bench)
+
+    for name, text in (('record', 'record live topics into a rosbag2 bag'),
                        ('replay', 'republish a bag with its recorded timing'),
                        ('plot', "the paper's figures from a recorded run"),
                        ('info', 'topics, types, counts and duration of a bag')):

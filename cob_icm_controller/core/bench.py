@@ -50,7 +50,7 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
     results = [None] * len(grid)
     t0 = time.perf_counter()
     # the long random runs first, so that both cores stay busy to the end
-    order = sorted(range(len(grid)), key=lambda i: grid[i][1] != 'random')
+    order = sorted(range(len(grid)), key=lambda i: not grid[i][1].startswith('random'))
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_job, grid[i]): i for i in order}
         done = 0

@@ -43,7 +43,7 @@ def fig8(duration: float | None = None, seed: int | None = None) -> Scenario:
 
 
 def random_targets(duration: float | None = None, seed: int | None = 1,
-                   period: float = 0.5) -> Scenario:
+                   period: float = 0.5, name: str = 'random') -> Scenario:
     """The paper's Fig. 9 run: a new target every 0.5 s, uniform over the (phi, theta) plane.
 
     rho = 1 m/s; theta is drawn uniform over [-pi/2, pi/2] as in the paper's plane.
@@ -55,7 +55,18 @@ def random_targets(duration: float | None = None, seed: int | None = 1,
     times = np.arange(k) * period
     targets = np.column_stack([np.ones(k), rng.uniform(-np.pi, np.pi, k),
                                rng.uniform(-np.pi / 2, np.pi / 2, k)])
-    return Scenario('random', times, targets, duration, seed)
+    return Scenario(name, times, targets, duration, seed)
+
+
+def random_slow(duration: float | None = None, seed: int | None = 1) -> Scenario:
+    """The random run with a new target every 2 s instead of 0.5 s (default 30 min).
+
+    At 0.5 s almost no target settles for any controller, so the mean settle time of the
+    paper's run averages over the few easiest targets; with 2 s most targets settle and the
+    means compare like with like.
+    """
+    return random_targets(1800.0 if duration is None else duration, seed, period=2.0,
+                          name='random_slow')
 
 
 def _piecewise(name, times, targets, duration, seed=None) -> Scenario:
@@ -103,6 +114,7 @@ def stop_go(duration: float | None = None, seed: int | None = None) -> Scenario:
 SCENARIOS = {
     'fig8': fig8,
     'random': random_targets,
+    'random_slow': random_slow,
     'rotation': rotation,
     'reversal': reversal,
     'behind': behind,
@@ -110,7 +122,7 @@ SCENARIOS = {
 }
 
 #: the scenarios ``cob-icm bench`` runs, in its order
-STANDARD = ('fig8', 'random', 'rotation', 'reversal', 'behind', 'stop_go')
+STANDARD = ('fig8', 'random', 'random_slow', 'rotation', 'reversal', 'behind', 'stop_go')
 
 
 def make_scenario(name: str, duration: float | None = None,
