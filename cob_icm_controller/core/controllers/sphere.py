@@ -51,6 +51,9 @@ class SphereGains:
     # fraction of each drive's acceleration is what the ICM motion may use; the rest is
     # for rho and for the steering coupling
     turn_share: float = 0.5
+    flip_margin: float = 0.3      # rad of steering a drive reversal must save
+    flip_reach: float = 0.5       # rad: at speed, reverse only for a near reversal
+    flip_speed: float = 0.2       # m/s: below this |rho| a reversal is always allowed
     margin: float = 0.995         # fraction of each limit the planner uses
 
     def __post_init__(self) -> None:
@@ -64,6 +67,9 @@ class SphereGains:
         _check_range('sphere_k_near', self.k_near, 0.0, 1e3, low_open=True)
         _check_range('sphere_headroom', self.headroom, 0.1, 1.0)
         _check_range('sphere_turn_share', self.turn_share, 0.05, 0.95)
+        _check_range('sphere_flip_margin', self.flip_margin, 0.0, math.pi)
+        _check_range('sphere_flip_reach', self.flip_reach, 0.0, math.pi)
+        _check_range('sphere_flip_speed', self.flip_speed, 0.0, 100.0)
 
 
 def _unit(v):
@@ -102,7 +108,7 @@ def _largest_step(lo, hi, base, step):
     If no lambda satisfies every row, the one with the smallest worst violation is
     returned.  The second value says whether the answer is feasible.
     """
-    with np.errstate(divide='ignore', invalid='ignore'):
+    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
         a1 = (lo - base) / step
         a2 = (hi - base) / step
     moving = np.abs(step) > 1e-15
@@ -248,16 +254,24 @@ class SphereController(Controller):
         return v
 
     def _choose_target(self, rho_t, n_t):
-        """Return the signed (rho, n) of the target or its antipode, whichever is sooner."""
-        rho_acc = self.d_acc * self.model.r
+        """Return the signed (rho, n) of the target or its antipode: the one that steers less.
+
+        The ICM travels the shorter geodesic, and where that is towards the antipode the
+        wheels reverse their drives instead of turning.  Reversing takes rho through zero,
+        so at speed it is done only for a near reversal of the motion (the antipode within
+        ``flip_reach`` rad: turning instead would swerve the base sideways); from rest or at
+        low speed always.  Keeping the present drive direction is preferred by
+        ``flip_margin`` rad so that the choice does not flicker.
+        """
+        g = self.gains
         c = max(-1.0, min(1.0, float(self.n @ n_t)))
-        best = None
-        for sign in (1.0, -1.0):
-            alpha = math.acos(sign * c)
-            time = max(alpha / self.gains.v_max, abs(sign * rho_t - self.rho) / rho_acc)
-            if best is None or time < best[0] - 1e-9:
-                best = (time, sign * rho_t, sign * n_t)
-        return best[1], best[2]
+        keep = 1.0 if self.rho >= 0.0 else -1.0          # the sign that keeps rho's sign
+        alpha_keep = math.acos(keep * c)
+        alpha_flip = math.pi - alpha_keep
+        slow = abs(self.rho) < g.flip_speed
+        flip = alpha_flip < alpha_keep - g.flip_margin and (slow or alpha_flip < g.flip_reach)
+        sign = -keep if flip else keep
+        return sign * rho_t, sign * n_t
 
     # ------------------------------------------------------------------- step
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
@@ -378,12 +392,14 @@ class SphereController(Controller):
     def _align_step(self) -> WheelCommand:
         """Bring inconsistent measured wheels to the fitted configuration, base at rest."""
         dt = self.dt
-        ux, uy, _ = self._wheel_terms(self.n)
+        ux, uy, _, _ = self._wheel_terms(self.n)
         goal, _ = self._steer_angles(ux, uy)
         err = goal - self.psi
-        # time-optimal approach within the acceleration: rate sqrt(2 a |err|), a margin
-        want = np.sign(err) * np.minimum(self.s_max,
-                                         np.sqrt(2.0 * self.s_acc * 0.8 * np.abs(err)))
+        # near time-optimal within the acceleration (rate sqrt(2 a |err|), with a margin),
+        # linear close to the goal so that the discrete steps converge instead of chattering
+        want = np.sign(err) * np.minimum.reduce([
+            np.full_like(err, self.s_max), np.sqrt(2.0 * self.s_acc * 0.8 * np.abs(err)),
+            5.0 * np.abs(err)])
         w_s_new = np.clip(want, self.w_s - self.s_acc * dt, self.w_s + self.s_acc * dt)
         # the drives cancel the turning contact point and coupling: no scrub, base at rest;
         # any measured motion is braked
