@@ -27,7 +27,11 @@ setup(
     install_requires=['setuptools', 'numpy', 'PyYAML', 'mcap>=1.1', 'matplotlib'],
     extras_require={
         'ros': ROS_WHEELS,
-        'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5'],
+        'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+                 # test/ros/test_colcon.py: colcon-build the package the way a Jazzy
+                 # workspace does and find its executables through the ament index
+                 'colcon-core', 'colcon-ros', 'colcon-python-setup-py', 'colcon-bash',
+                 'colcon-library-path', 'ros-jazzy-ament-package'],
     },
     zip_safe=True,
     maintainer='cob_icm_controller developers',

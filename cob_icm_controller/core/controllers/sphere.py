@@ -292,11 +292,17 @@ class SphereController(Controller):
         dt = self.dt
         n = self.n
         # the next ICM: trapezoid over the segment, the new velocity predicted from the
-        # last change (the planned one follows within a cycle; the angle difference that
-        # is left is third order and the steering motors' angle feedback takes it)
+        # last change; where the plan then differs from the prediction (a new target, an
+        # obstacle), plan once more from where the trapezoid really ends, so that the
+        # steering angles the segments reach are the ones the ICM needs
         n_dot_pred = 2.0 * self.n_dot - self.n_dot_prev
         n_next = _exp(n, 0.5 * (self.n_dot + n_dot_pred), dt)
-        n_dot_new, rho_new, psi_new, w_s_new, w_d_new = self._plan(n_next, rho_t, n_t)
+        plan = self._plan(n_next, rho_t, n_t)
+        n_true = _exp(n, 0.5 * (self.n_dot + plan[0]), dt)
+        if float(n_true @ n_next) < math.cos(2e-3):
+            n_next = n_true
+            plan = self._plan(n_next, rho_t, n_t)
+        n_dot_new, rho_new, psi_new, w_s_new, w_d_new = plan
         return self._emit(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)
 
     def _plan(self, n_next, rho_t, n_t):
