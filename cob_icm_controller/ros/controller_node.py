@@ -1,0 +1,382 @@
+"""icm_controller: Twist sources in, wheel-module set points out, once per cycle at rate_hz.
+
+Topics (relative names; QoS reliable, volatile, depth 10):
+
+* subscribes geometry_msgs/Twist on each of ``sources`` (default ``cmd_vel/joy`` 100,
+  ``cmd_vel/arm`` 50, ``cmd_vel/nav`` 10, ``cmd_vel`` 0) and sensor_msgs/JointState on
+  ``joint_states``;
+* publishes trajectory_msgs/JointTrajectory on ``wheel_commands``, geometry_msgs/
+  Vector3Stamped on ``icm_state`` and ``icm_target`` (x = rho, y = phi, z = theta),
+  geometry_msgs/TwistStamped on ``cmd_vel_active`` and diagnostic_msgs/DiagnosticArray on
+  ``diagnostics``, all five once per cycle with the same stamp.
+
+Arbitration: the freshest Twist of the highest-priority source younger than
+``command_timeout`` is the target.  With no fresh source the target is rho = 0 with the last
+phi and theta: the controller core's rho loop brings the base to rest within its
+acceleration limit and the wheels keep their steering angles.
+
+Start-up: nothing is commanded until every wheel joint has been seen on ``joint_states``;
+then the controller core is reset to the measured state (no jump in any set point).  Until
+then only diagnostics are published (level WARN, "waiting for joint_states").
+
+Shutdown (``close()``, called by main() on Ctrl-C / SIGTERM): a rest command (rates zero,
+steering angles held) is published and its delivery awaited briefly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+import math
+from typing import Sequence
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+import numpy as np
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.validate_topic_name import validate_topic_name
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
+from ..core.config import base_config, controller_config
+from ..core.controllers import Controller, ControllerConfig, make_controller
+from ..core.icm import icm_to_twist, twist_to_icm
+from . import convert
+from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
+from .runtime import QOS, parameter_list, run_main
+
+NODE_NAME = 'icm_controller'
+
+
+# ------------------------------------------------------------------------ settings
+@dataclass(frozen=True)
+class ControllerSettings:
+    """Everything the node needs from its parameters, validated by the core."""
+
+    base: BaseConfig
+    model: BaseModel
+    controller_config: ControllerConfig
+    controller: str
+    rate_hz: float                      # Hz
+    command_timeout: float              # s
+    feedback_timeout: float             # s
+    sources: tuple[str, ...]
+    priorities: tuple[int, ...]
+
+    def make_controller(self) -> Controller:
+        """Return a fresh controller core for these settings."""
+        return make_controller(self.controller, self.model, self.controller_config,
+                               1.0 / self.rate_hz)
+
+
+def build_settings(values: dict) -> ControllerSettings:
+    """Build and validate the settings from parameter values (raises ConfigError/ValueError)."""
+    base = base_config(values)
+    model = BaseModel(base)
+    ctrl_cfg = controller_config(values)
+    rate = float(values['rate_hz'])
+    if not (math.isfinite(rate) and rate > 0.0):
+        raise ConfigError(f'parameter rate_hz = {rate!r} must be positive')
+    name = str(values['controller'])
+    try:
+        make_controller(name, model, ctrl_cfg, 1.0 / rate)
+    except ValueError as exc:
+        raise ConfigError(f'parameter controller: {exc}') from None
+    sources = tuple(str(s) for s in values['sources'])
+    priorities = tuple(int(p) for p in values['priorities'])
+    if not sources:
+        raise ConfigError('parameter sources: at least one Twist source is needed')
+    if len(sources) != len(priorities):
+        raise ConfigError(f'parameters sources and priorities must have the same length '
+                          f'({len(sources)} sources, {len(priorities)} priorities)')
+    if len(set(sources)) != len(sources):
+        raise ConfigError('parameter sources: topic names must be unique')
+    for topic in sources:
+        try:
+            validate_topic_name(topic)
+        except Exception as exc:    # noqa: BLE001 - rclpy's InvalidTopicNameException
+            raise ConfigError(f'parameter sources: {topic!r} is not a valid topic name '
+                              f'({" ".join(str(exc).split())})') from None
+    return ControllerSettings(
+        base=base, model=model, controller_config=ctrl_cfg, controller=name, rate_hz=rate,
+        command_timeout=float(values['command_timeout']),
+        feedback_timeout=float(values['feedback_timeout']),
+        sources=sources, priorities=priorities)
+
+
+def transfer_state(old: Controller, new: Controller) -> None:
+    """Carry the controlled ICM and the last set points over to a rebuilt controller core."""
+    new.phi, new.theta = old.phi, old.theta
+    new.phi_dot, new.theta_dot = old.phi_dot, old.theta_dot
+    new.rho_control.rho = old.rho_control.rho
+    new.rho_control.rho_dot = old.rho_control.rho_dot
+    new.last = old.last
+
+
+# ------------------------------------------------------------------ inputs
+@dataclass
+class Source:
+    """One Twist input: its latest accepted command and when it arrived (node clock)."""
+
+    topic: str
+    priority: int
+    twist: np.ndarray | None = None
+    received_ns: int | None = None
+    received: int = 0
+    rejected: int = 0
+
+
+def select_source(sources: Sequence[Source], now_ns: int, timeout_ns: int) -> Source | None:
+    """Return the freshest source of the highest priority younger than the timeout, or None."""
+    best = None
+    for source in sources:
+        if source.received_ns is None:
+            continue
+        age = now_ns - source.received_ns
+        if not 0 <= age < timeout_ns:
+            continue
+        if best is None or (source.priority, source.received_ns) > (best.priority,
+                                                                    best.received_ns):
+            best = source
+    return best
+
+
+class JointFeedback:
+    """The latest measured position and velocity of every wheel joint, merged by name."""
+
+    def __init__(self, steer_joints: Sequence[str], drive_joints: Sequence[str]) -> None:
+        """Start with nothing measured."""
+        self.names = list(steer_joints) + list(drive_joints)
+        self._index = {name: i for i, name in enumerate(self.names)}
+        self._n = len(steer_joints)
+        self.position = np.full(len(self.names), np.nan)
+        self.velocity = np.zeros(len(self.names))
+        self.received_ns = np.full(len(self.names), -1, dtype=np.int64)
+
+    def update(self, values: dict, now_ns: int) -> bool:
+        """Take {joint: (position, velocity)}; return whether a wheel joint was in it."""
+        hit = False
+        for name, (position, velocity) in values.items():
+            i = self._index.get(name)
+            if i is not None:
+                self.position[i] = position
+                self.velocity[i] = velocity
+                self.received_ns[i] = now_ns
+                hit = True
+        return hit
+
+    @property
+    def complete(self) -> bool:
+        """Return whether every wheel joint has been measured."""
+        return bool(np.all(self.received_ns >= 0))
+
+    def age(self, now_ns: int) -> float:
+        """Return how old (s) the oldest joint's measurement is (inf when one is missing)."""
+        if not self.complete:
+            return math.inf
+        return (now_ns - int(self.received_ns.min())) * 1e-9
+
+    def state(self) -> WheelState:
+        """Return the measured wheel states."""
+        n = self._n
+        return WheelState(self.position[:n].copy(), self.velocity[:n].copy(),
+                          self.position[n:].copy(), self.velocity[n:].copy())
+
+
+# ------------------------------------------------------------------------ the node
+class IcmControllerNode(Node):
+    """The controller node: parameters -> controller core; Twist sources -> wheel set points."""
+
+    def __init__(self, node_name: str = NODE_NAME, *, context=None, namespace: str | None = None,
+                 overrides: dict | None = None, **node_options) -> None:
+        """Declare the parameters, build the core, wire the topics and the cycle timer.
+
+        ``overrides`` ({name: value}) take precedence over --params-file and -p values; tests
+        pass ``use_sim_time`` and the values of config/cob3.yaml this way.
+        Raises :class:`~cob_icm_controller.ros.params.ParameterError` (one line) for an
+        unusable parameter.
+        """
+        super().__init__(node_name, context=context, namespace=namespace,
+                         parameter_overrides=parameter_list(overrides),
+                         **node_options)
+        values = declare(self, CONTROLLER)
+        self.settings = build_or_raise(build_settings, values)
+        s = self.settings
+        self.controller = s.make_controller()
+        self.feedback = JointFeedback(s.base.steer_joints, s.base.drive_joints)
+        self.started = False                      # reset from joint_states done
+        self.target = np.zeros(3)                 # (rho, phi, theta) of the last cycle
+        self.active: Source | None = None
+        self.cycles = 0
+        self.commands_published = 0
+        self.rejected_joint_states = 0
+        self.last_cycle_ns: int | None = None
+        self.last_command_stamp_ns: int | None = None
+        self.last_command: WheelCommand | None = None
+
+        self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
+        self._source_subs = [
+            self.create_subscription(Twist, src.topic,
+                                     lambda msg, src=src: self._on_twist(src, msg), QOS)
+            for src in self.sources]
+        self._joint_sub = self.create_subscription(JointState, 'joint_states',
+                                                   self._on_joint_states, QOS)
+        self.wheel_commands_pub = self.create_publisher(JointTrajectory, 'wheel_commands', QOS)
+        self.icm_state_pub = self.create_publisher(Vector3Stamped, 'icm_state', QOS)
+        self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
+        self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
+        self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
+        self.get_logger().info(
+            f'{s.controller} controller at {s.rate_hz:g} Hz; sources '
+            + ', '.join(f'{t} ({p})' for t, p in zip(s.sources, s.priorities)))
+
+    # ----------------------------------------------------------------- callbacks
+    def _on_twist(self, source: Source, msg: Twist) -> None:
+        try:
+            twist = convert.twist_array(msg)
+        except convert.MessageError as exc:
+            source.rejected += 1
+            self.get_logger().warning(f'{source.topic}: refused {exc} '
+                                      f'({source.rejected} refused so far)',
+                                      throttle_duration_sec=1.0)
+            return
+        source.twist = twist
+        source.received_ns = self.get_clock().now().nanoseconds
+        source.received += 1
+
+    def _on_joint_states(self, msg: JointState) -> None:
+        try:
+            values = convert.joint_values(msg)
+        except convert.MessageError as exc:
+            self.rejected_joint_states += 1
+            self.get_logger().warning(f'refused {exc}', throttle_duration_sec=1.0)
+            return
+        self.feedback.update(values, self.get_clock().now().nanoseconds)
+
+    def _on_cycle(self) -> None:
+        now_ns = self.get_clock().now().nanoseconds
+        self.last_cycle_ns = now_ns
+        self.cycles += 1
+        if not self.started:
+            if not self.feedback.complete:
+                self._publish_diagnostics(now_ns, None)
+                return
+            self.controller.reset(self.feedback.state())
+            self.target = np.array([0.0, self.controller.phi, self.controller.theta])
+            self.started = True
+            self.get_logger().info('started from the measured wheel states')
+        s = self.settings
+        source = select_source(self.sources, now_ns, int(s.command_timeout * 1e9))
+        if source is not self.active:
+            self.get_logger().info(f'active source: {source.topic if source else "none"}')
+            self.active = source
+        if source is None:                # ramp down to rest, keep the steering angles
+            target = np.array([0.0, self.target[1], self.target[2]])
+        else:
+            icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
+            target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
+        self.target = target
+        cmd = self.controller.step(target, self.feedback.state())
+        limited = self.controller.limited_target(target)
+        self._publish_command(cmd, now_ns)
+        self.icm_state_pub.publish(convert.vector3_stamped_msg(self.controller.icm, now_ns))
+        self.icm_target_pub.publish(convert.vector3_stamped_msg(limited, now_ns))
+        active_twist = icm_to_twist(limited[0], limited[1], limited[2], s.model.d_max)
+        self.cmd_vel_active_pub.publish(
+            convert.twist_stamped_msg(active_twist, now_ns, 'base_link'))
+        self._publish_diagnostics(now_ns, cmd)
+
+    def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
+        base = self.settings.base
+        self.wheel_commands_pub.publish(
+            convert.trajectory_msg(cmd, base.steer_joints, base.drive_joints, now_ns))
+        self.last_command = cmd
+        self.last_command_stamp_ns = now_ns
+        self.commands_published += 1
+
+    def _publish_diagnostics(self, now_ns: int, cmd: WheelCommand | None) -> None:
+        s = self.settings
+        age = self.feedback.age(now_ns)
+        if not self.started:
+            level, message = DiagnosticStatus.WARN, 'waiting for joint_states (no command yet)'
+        else:
+            if self.active is not None:
+                level, message = DiagnosticStatus.OK, f'tracking {self.active.topic}'
+            elif self.controller.icm[0] > 0.0:
+                level, message = DiagnosticStatus.OK, 'no fresh command: ramping down to rest'
+            else:
+                level, message = DiagnosticStatus.OK, 'no fresh command: at rest'
+            if age > s.feedback_timeout:
+                level = DiagnosticStatus.WARN
+                message = (f'joint_states stale: {age:.3g} s old (feedback_timeout '
+                           f'{s.feedback_timeout:g} s); {message}')
+        icm = self.controller.icm
+        values = {
+            'controller': s.controller,
+            'rate_hz': f'{s.rate_hz:g}',
+            'active_source': self.active.topic if self.active else '',
+            'target_rho': f'{self.target[0]:.6g}', 'target_phi': f'{self.target[1]:.6g}',
+            'target_theta': f'{self.target[2]:.6g}',
+            'icm_rho': f'{icm[0]:.6g}', 'icm_phi': f'{icm[1]:.6g}', 'icm_theta': f'{icm[2]:.6g}',
+            'max_steer_rate_cmd': (f'{float(np.max(np.abs(cmd.steer_rate))):.6g}'
+                                   if cmd is not None else ''),
+            'feedback_age': f'{age:.6g}',
+            'rejected_twists': str(sum(src.rejected for src in self.sources)),
+            'rejected_joint_states': str(self.rejected_joint_states),
+            'cycles': str(self.cycles),
+        }
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: ICM control',
+                                  message=message, hardware_id='cob_icm_controller',
+                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = convert.time_msg(now_ns)
+        self.diagnostics_pub.publish(array)
+
+    # ------------------------------------------------------------- runtime changes
+    def _apply_settings(self, settings: ControllerSettings) -> None:
+        old = self.settings
+        self.settings = settings
+        controller = settings.make_controller()
+        transfer_state(self.controller, controller)
+        self.controller = controller
+        if settings.rate_hz != old.rate_hz:
+            self.destroy_timer(self.timer)
+            self.timer = self.create_timer(1.0 / settings.rate_hz, self._on_cycle)
+        self.get_logger().info('parameters changed: controller rebuilt')
+
+    # ------------------------------------------------------------------ sim time
+    def cycle_due(self) -> bool:
+        """Return whether the cycle timer is ready and has not run yet (lockstep drivers)."""
+        remaining = self.timer.time_until_next_call()
+        return remaining is not None and remaining <= 0
+
+    def settled(self, t_ns: int) -> bool:
+        """Return whether the node's clock reached ``t_ns`` and no cycle is pending."""
+        return self.get_clock().now().nanoseconds >= t_ns and not self.cycle_due()
+
+    # ------------------------------------------------------------------ shutdown
+    def publish_rest(self) -> bool:
+        """Command rest (rates zero, steering angles held); False if nothing was started."""
+        if not self.started or self.last_command is None:
+            return False
+        last = self.last_command
+        self._publish_command(WheelCommand.rest(last.steer_angle, last.drive_angle),
+                              self.get_clock().now().nanoseconds)
+        return True
+
+    def close(self) -> None:
+        """Command rest before the node goes, and wait briefly until it is delivered."""
+        if self.publish_rest():
+            self.wheel_commands_pub.wait_for_all_acked(Duration(seconds=0.5))
+
+
+def main(args=None) -> int:
+    """Run icm_controller (``icm_controller --ros-args --params-file config/cob3.yaml``)."""
+    return run_main(NODE_NAME, args, lambda context: [IcmControllerNode(context=context)])
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,230 @@
+"""Messages <-> arrays at the nodes' edge: no control maths here, only packing and checking.
+
+Joint-indexed messages are mapped by joint name, never by position, so a driver that orders
+its joints differently still works.  Functions that read a message raise
+:class:`MessageError` with the reason when the message cannot be used.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from nav_msgs.msg import Odometry
+import numpy as np
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from ..core.base import WheelCommand, WheelState
+
+
+class MessageError(ValueError):
+    """A message cannot be used; the text says why (one line)."""
+
+
+# --------------------------------------------------------------------------- time
+def time_msg(ns: int) -> Time:
+    """Return a builtin_interfaces/Time for nanoseconds."""
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def stamp_ns(stamp: Time) -> int:
+    """Return the nanoseconds of a builtin_interfaces/Time."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def clock_msg(ns: int) -> Clock:
+    """Return a rosgraph_msgs/Clock for nanoseconds."""
+    return Clock(clock=time_msg(ns))
+
+
+# -------------------------------------------------------------------------- twists
+def twist_array(msg: Twist) -> np.ndarray:
+    """Return (v_x, v_y, omega) of a Twist; MessageError if any of its six fields is not finite.
+
+    A planar base uses linear.x, linear.y and angular.z; the other three are checked too, so
+    that a corrupt message is refused as a whole.
+    """
+    values = (msg.linear.x, msg.linear.y, msg.linear.z,
+              msg.angular.x, msg.angular.y, msg.angular.z)
+    if not all(math.isfinite(v) for v in values):
+        raise MessageError(f'Twist with a non-finite field ({", ".join(map(repr, values))})')
+    return np.array([msg.linear.x, msg.linear.y, msg.angular.z])
+
+
+def twist_msg(twist: Sequence[float]) -> Twist:
+    """Return a Twist for (v_x, v_y, omega)."""
+    msg = Twist()
+    msg.linear.x, msg.linear.y, msg.angular.z = (float(v) for v in twist[:3])
+    return msg
+
+
+def twist_stamped_msg(twist: Sequence[float], ns: int, frame_id: str) -> TwistStamped:
+    """Return a TwistStamped for (v_x, v_y, omega)."""
+    msg = TwistStamped()
+    msg.header.stamp = time_msg(ns)
+    msg.header.frame_id = frame_id
+    msg.twist = twist_msg(twist)
+    return msg
+
+
+def vector3_stamped_msg(xyz: Sequence[float], ns: int, frame_id: str = '') -> Vector3Stamped:
+    """Return a Vector3Stamped for three values (x = rho, y = phi, z = theta for an ICM)."""
+    msg = Vector3Stamped()
+    msg.header.stamp = time_msg(ns)
+    msg.header.frame_id = frame_id
+    msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in xyz[:3])
+    return msg
+
+
+def vector3_array(msg: Vector3Stamped) -> np.ndarray:
+    """Return (x, y, z) of a Vector3Stamped."""
+    return np.array([msg.vector.x, msg.vector.y, msg.vector.z])
+
+
+# ------------------------------------------------------------------ wheel commands
+def trajectory_msg(cmd: WheelCommand, steer_joints: Sequence[str],
+                   drive_joints: Sequence[str], ns: int) -> JointTrajectory:
+    """Return the one-point JointTrajectory of a wheel command (CONTRACT section 2).
+
+    Steer joints carry steering angle / rate / acceleration; drive joints the integrated
+    drive-motor angle / rate / acceleration.
+    """
+    msg = JointTrajectory()
+    msg.header.stamp = time_msg(ns)
+    msg.joint_names = list(steer_joints) + list(drive_joints)
+    point = JointTrajectoryPoint()
+    point.positions = np.concatenate([cmd.steer_angle, cmd.drive_angle]).tolist()
+    point.velocities = np.concatenate([cmd.steer_rate, cmd.drive_rate]).tolist()
+    point.accelerations = np.concatenate([cmd.steer_accel, cmd.drive_accel]).tolist()
+    msg.points = [point]
+    return msg
+
+
+def _order(names: Sequence[str], steer_joints: Sequence[str],
+           drive_joints: Sequence[str], what: str) -> np.ndarray:
+    """Return the index into ``names`` of every expected joint (steer then drive)."""
+    expected = list(steer_joints) + list(drive_joints)
+    position = {}
+    for i, name in enumerate(names):
+        if name in position:
+            raise MessageError(f'{what}: joint {name!r} appears twice')
+        position[name] = i
+    missing = [n for n in expected if n not in position]
+    if missing:
+        raise MessageError(f'{what}: joint(s) {", ".join(missing)} missing '
+                           f'(got {", ".join(names) or "none"})')
+    return np.array([position[n] for n in expected], dtype=int)
+
+
+def _values(values: Sequence[float], count: int, field: str, what: str,
+            required: bool = True) -> np.ndarray | None:
+    """Return a field as an array of ``count`` finite values (None when empty and optional)."""
+    if len(values) == 0 and not required:
+        return None
+    if len(values) != count:
+        raise MessageError(f'{what}: {field} has {len(values)} values for {count} joints')
+    array = np.asarray(values, dtype=float)
+    if not np.all(np.isfinite(array)):
+        raise MessageError(f'{what}: {field} has a non-finite value')
+    return array
+
+
+def wheel_command(msg: JointTrajectory, steer_joints: Sequence[str],
+                  drive_joints: Sequence[str]) -> WheelCommand:
+    """Return the WheelCommand of a wheel_commands trajectory (its first point), by joint name.
+
+    Extra joints are ignored; missing or repeated joints, wrong lengths and non-finite values
+    raise MessageError.  Accelerations may be left empty (taken as zero).
+    """
+    what = 'wheel_commands'
+    if not msg.points:
+        raise MessageError(f'{what}: trajectory has no point')
+    names = list(msg.joint_names)
+    index = _order(names, steer_joints, drive_joints, what)
+    point = msg.points[0]
+    count = len(names)
+    positions = _values(point.positions, count, 'positions', what)[index]
+    velocities = _values(point.velocities, count, 'velocities', what)[index]
+    accel = _values(point.accelerations, count, 'accelerations', what, required=False)
+    accel = np.zeros(len(index)) if accel is None else accel[index]
+    n = len(steer_joints)
+    return WheelCommand(steer_angle=positions[:n], steer_rate=velocities[:n],
+                        steer_accel=accel[:n], drive_angle=positions[n:],
+                        drive_rate=velocities[n:], drive_accel=accel[n:])
+
+
+# -------------------------------------------------------------------- joint states
+def joint_state_msg(state: WheelState, steer_joints: Sequence[str],
+                    drive_joints: Sequence[str], ns: int) -> JointState:
+    """Return the JointState of wheel states: positions and velocities of all joints."""
+    msg = JointState()
+    msg.header.stamp = time_msg(ns)
+    msg.name = list(steer_joints) + list(drive_joints)
+    msg.position = np.concatenate([state.steer_angle, state.drive_angle]).tolist()
+    msg.velocity = np.concatenate([state.steer_rate, state.drive_rate]).tolist()
+    return msg
+
+
+def joint_values(msg: JointState) -> dict[str, tuple[float, float]]:
+    """Return {joint: (position, velocity)} of a JointState (velocity 0.0 when not given).
+
+    Raises MessageError when the position or velocity field does not match the names or
+    holds a non-finite value.
+    """
+    what = 'joint_states'
+    names = list(msg.name)
+    positions = _values(msg.position, len(names), 'position', what)
+    velocities = _values(msg.velocity, len(names), 'velocity', what, required=False)
+    if velocities is None:
+        velocities = np.zeros(len(names))
+    return {name: (float(p), float(v)) for name, p, v in zip(names, positions, velocities)}
+
+
+def wheel_state(msg: JointState, steer_joints: Sequence[str],
+                drive_joints: Sequence[str]) -> WheelState:
+    """Return the WheelState of a JointState holding every wheel joint (by name)."""
+    index = _order(list(msg.name), steer_joints, drive_joints, 'joint_states')
+    count = len(msg.name)
+    position = _values(msg.position, count, 'position', 'joint_states')[index]
+    velocity = _values(msg.velocity, count, 'velocity', 'joint_states', required=False)
+    velocity = np.zeros(len(index)) if velocity is None else velocity[index]
+    n = len(steer_joints)
+    return WheelState(position[:n], velocity[:n], position[n:], velocity[n:])
+
+
+# ------------------------------------------------------------------------ odometry
+def yaw_quaternion(yaw: float) -> tuple[float, float, float, float]:
+    """Return the (x, y, z, w) quaternion of a rotation by ``yaw`` (rad) about z."""
+    return 0.0, 0.0, math.sin(0.5 * yaw), math.cos(0.5 * yaw)
+
+
+def quaternion_yaw(x: float, y: float, z: float, w: float) -> float:
+    """Return the yaw (rad) of a quaternion (the rotation about z)."""
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def odometry_msg(pose: Sequence[float], twist: Sequence[float], ns: int,
+                 frame_id: str, child_frame_id: str) -> Odometry:
+    """Return an Odometry for pose (x, y, yaw) in ``frame_id`` and body twist (v_x, v_y, omega)."""
+    msg = Odometry()
+    msg.header.stamp = time_msg(ns)
+    msg.header.frame_id = frame_id
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose.position.x = float(pose[0])
+    msg.pose.pose.position.y = float(pose[1])
+    q = msg.pose.pose.orientation
+    q.x, q.y, q.z, q.w = yaw_quaternion(float(pose[2]))
+    msg.twist.twist = twist_msg(twist)
+    return msg
+
+
+def odometry_pose(msg: Odometry) -> np.ndarray:
+    """Return (x, y, yaw) of an Odometry."""
+    q = msg.pose.pose.orientation
+    return np.array([msg.pose.pose.position.x, msg.pose.pose.position.y,
+                     quaternion_yaw(q.x, q.y, q.z, q.w)])

@@ -1,0 +1,105 @@
+"""What every executable of the package shares: QoS, node construction, the main() frame."""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+from typing import Callable, Iterable, Sequence
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
+
+#: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
+QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                 reliability=ReliabilityPolicy.RELIABLE,
+                 durability=DurabilityPolicy.VOLATILE)
+
+
+class StartupError(Exception):
+    """A node cannot start (bad parameter, bad argument): printed as one line, exit 1."""
+
+
+def one_line(exc: BaseException) -> str:
+    """Return an exception's message squeezed onto one line."""
+    return ' '.join(str(exc).split()) or type(exc).__name__
+
+
+def parameter_list(overrides: dict | None) -> list[Parameter] | None:
+    """Return rclpy Parameters for a {name: value} dict (None stays None)."""
+    if overrides is None:
+        return None
+    return [Parameter(name, value=value) for name, value in overrides.items()]
+
+
+def _interrupt(signum, frame) -> None:
+    """Turn SIGTERM into KeyboardInterrupt so that main()'s finally still runs."""
+    raise KeyboardInterrupt
+
+
+def run_main(prog: str, args: Sequence[str] | None,
+             make_nodes: Callable[[Context], Iterable[Node]],
+             *, done: Callable[[], bool] | None = None,
+             poll: Callable[[], None] | None = None) -> int:
+    """Run nodes on one SingleThreadedExecutor until Ctrl-C, SIGTERM or ``done()``.
+
+    ``args`` are the process arguments (``sys.argv`` when None, as console scripts are
+    called); rclpy's own signal handlers are not installed, so that a node's ``close()``
+    (publish rest / a zero Twist) still has a live context when the process is asked to
+    stop.  A :class:`StartupError` while building the nodes is printed as one line on
+    stderr and ends the process with status 1, never a traceback.  ``poll()`` (keyboard
+    input, say) is called between executor passes.
+    """
+    argv = list(sys.argv if args is None else args)
+    for flag, value in zip(argv, argv[1:]):
+        if flag == '--params-file' and not os.access(value, os.R_OK):
+            print(f'{prog}: error: cannot read parameter file {value!r}', file=sys.stderr)
+            return 2
+    context = Context()
+    try:
+        rclpy.init(args=argv, context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:      # noqa: BLE001 - rcl's argument errors: one line
+        print(f'{prog}: error: {one_line(exc)}', file=sys.stderr)
+        return 2
+    nodes: list[Node] = []
+    executor = None
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    status = 0
+    try:
+        try:
+            for node in make_nodes(context):
+                nodes.append(node)
+        except StartupError as exc:
+            print(f'{prog}: error: {exc}', file=sys.stderr)
+            return 1
+        executor = SingleThreadedExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        timeout = 0.1 if poll is None else 0.02
+        while context.ok() and not (done is not None and done()):
+            executor.spin_once(timeout_sec=timeout)
+            if poll is not None:
+                poll()
+    except KeyboardInterrupt:
+        status = 0
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+        for node in reversed(nodes):
+            close = getattr(node, 'close', None)
+            try:
+                if close is not None and context.ok():
+                    close()
+            except Exception as exc:      # noqa: BLE001 - report, keep shutting down
+                print(f'{prog}: warning: {one_line(exc)}', file=sys.stderr)
+        if executor is not None:
+            executor.shutdown(timeout_sec=0.1)
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=context)
+    return status

@@ -1,0 +1,95 @@
+"""cob-icm demo: the scenario through both nodes, metrics measured on the topics."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from mcap.reader import make_reader
+import pytest
+import yaml
+
+from cob_icm_controller import cli
+from cob_icm_controller.core.config import load_all
+from cob_icm_controller.core.scenarios import make_scenario
+from cob_icm_controller.core.sim import simulate
+from cob_icm_controller.ros.demo import run_demo
+
+TOPICS = {'/cmd_vel', '/wheel_commands', '/joint_states', '/odom', '/icm_state', '/icm_target',
+          '/cmd_vel_active', '/wheel_slip', '/diagnostics', '/clock'}
+
+
+def test_fast_demo_reproduces_the_core_closed_loop_through_the_topics(tmp_path):
+    """Lockstep makes the ROS run the core's loop: same commands, same metrics."""
+    result = run_demo('fig8', out=tmp_path, fast=True, record=True, plot=False)
+    m = result.metrics
+    assert m['cycles'] == 200 and m['sim_time'] == pytest.approx(10.0)
+    assert m['steer_rate_violations'] == 0 and m['drive_rate_violations'] == 0
+    base, ctrl, plant, _ = load_all(None)
+    core = simulate(make_scenario('fig8'), 'paper', base=base, controller_config=ctrl,
+                    plant_config=plant).metrics
+    for key, value in core.items():
+        if key == 'wall_time' or key not in m:          # plant internals are not on topics
+            continue
+        if isinstance(value, float):
+            assert m[key] == pytest.approx(value, rel=1e-6, abs=1e-12), key
+        else:
+            assert m[key] == value, key
+
+    # the bag: a rosbag2 directory with every topic of the run
+    bag = result.bag
+    assert bag.parent == tmp_path and bag.name.startswith('demo_fig8_')
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    counts = {t['topic_metadata']['name']: t['message_count']
+              for t in meta['topics_with_message_count']}
+    assert set(counts) == TOPICS
+    assert counts['/wheel_commands'] >= 200 and counts['/clock'] >= 1000
+    with open(bag / meta['relative_file_paths'][0], 'rb') as f:
+        messages = list(make_reader(f).iter_messages())
+    assert len(messages) == meta['message_count'] == result.messages
+    clock = [m.log_time for _, c, m in messages if c.topic == '/clock']
+    assert clock == sorted(clock) and clock[1] - clock[0] == 10_000_000   # simulated time
+
+
+def test_real_time_demo_takes_the_scenario_s_time(tmp_path):
+    result = run_demo('fig8', duration=1.5, out=tmp_path, fast=False, record=False,
+                      plot=False)
+    m = result.metrics
+    assert 1.4 <= m['wall_time'] <= 3.0
+    assert 27 <= m['cycles'] <= 30                # 20 Hz on the wall clock
+    assert m['steer_rate_violations'] == 0
+
+
+def test_cli_demo_prints_a_summary_and_the_json_object_last(tmp_path, capsys):
+    status = cli.main(['demo', '--fast', '--json', '--duration', '2', '--scenario', 'fig8',
+                       '--out', str(tmp_path)])
+    out = capsys.readouterr().out.strip().splitlines()
+    assert status == 0
+    assert any('steer_rate_violations' in line for line in out[:-1])
+    data = json.loads(out[-1])
+    assert data['cycles'] == 40 and data['steer_rate_violations'] == 0
+    assert data['scenario'] == 'fig8' and data['controller'] == 'paper'
+    bag = Path(data['bag'])
+    assert (bag / 'metadata.yaml').is_file()
+    assert not math.isnan(data['rms_twist_error'])
+    figures = {p.name for p in (bag / 'figures').glob('*.png')}
+    assert {'fig8a_icm_path.png', 'fig8b_setpoints.png', 'fig9b_steer_rate_histogram.png'} \
+        <= figures
+    saved = json.loads((bag / 'figures' / 'metrics.json').read_text())
+    assert saved['cycles'] == 40
+
+
+@pytest.mark.parametrize('argv, status, text', [
+    (['demo', '--scenario', 'nope'], 2, "invalid choice: 'nope'"),
+    (['demo', '--config', '/no/such.yaml'], 1, 'does not exist'),
+    (['demo', '--duration', '-1'], 2, 'must be a positive number'),
+])
+def test_cli_demo_answers_bad_arguments_with_one_line(argv, status, text, capsys, tmp_path):
+    try:
+        got = cli.main(argv + ['--out', str(tmp_path)])
+    except SystemExit as exc:                           # argparse's own errors
+        got = exc.code
+    assert got == status
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and text in err[0]

@@ -1,0 +1,139 @@
+"""Separate processes: icm_controller and fake_base from their console scripts, driven by
+Twist from this test's process; teleop_keyboard on a pseudo-terminal.  Own ROS_DOMAIN_ID,
+discovery on localhost only."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import pty
+import random
+import select
+import signal
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import Twist
+import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+from nav_msgs.msg import Odometry
+from trajectory_msgs.msg import JointTrajectory
+
+from cob_icm_controller.ros import convert
+from ros_testlib import CONFIG, Tap, wait_for
+
+pytestmark = pytest.mark.multiprocess
+BIN = Path(sys.executable).parent
+
+
+@pytest.fixture
+def domain(monkeypatch):
+    """Return a ROS_DOMAIN_ID of this test's own; discovery on localhost for everyone."""
+    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain_id
+
+
+@pytest.fixture
+def local(domain):
+    """Yield (context, executor, tap) of this process on the test's domain."""
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=ctx)
+    tap = Tap(ctx, {'odom': Odometry, 'wheel_commands': JointTrajectory,
+                    'cmd_vel/joy': Twist}, use_sim_time=False)
+    executor.add_node(tap)
+    try:
+        yield ctx, executor, tap
+    finally:
+        executor.shutdown(timeout_sec=0.1)
+        tap.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def processes(tmp_path):
+    """Start executables; stop whatever is still running at the end (by its own pid)."""
+    started = []
+
+    def start(exe: str, *args: str, **kwargs) -> subprocess.Popen:
+        log = open(tmp_path / f'{exe}.{len(started)}.log', 'w+')
+        kwargs.setdefault('stdout', log)
+        kwargs.setdefault('stderr', log)
+        proc = subprocess.Popen([str(BIN / exe), *args], env=dict(os.environ), **kwargs)
+        proc.log = log
+        started.append(proc)
+        return proc
+    yield start
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        proc.log.close()
+
+
+def output(proc) -> str:
+    proc.log.seek(0)
+    return proc.log.read()
+
+
+def stop(proc, executor, timeout: float = 10.0) -> int:
+    """Send SIGINT (Ctrl-C) and spin until the process is gone; return its exit status."""
+    proc.send_signal(signal.SIGINT)
+    wait_for(executor, lambda: proc.poll() is not None, timeout, f'{proc.args[0]} to exit')
+    return proc.returncode
+
+
+def test_controller_and_fake_base_processes_follow_twist_from_a_third(local, processes):
+    ctx, executor, tap = local
+    controller = processes('icm_controller', '--ros-args', '--params-file', str(CONFIG))
+    fake = processes('fake_base', '--ros-args', '--params-file', str(CONFIG))
+    drive = tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.3, 0.0, 0.0))
+    wait_for(executor, lambda: tap.got['odom']
+             and convert.odometry_pose(tap.got['odom'][-1])[0] > 0.3, timeout=30.0,
+             what='odom x > 0.3 m')
+    x, y, yaw = convert.odometry_pose(tap.got['odom'][-1])
+    assert abs(y) < 0.01 and abs(yaw) < 0.01                # straight ahead, as commanded
+    body = tap.got['odom'][-1].twist.twist
+    assert body.linear.x > 0.15 and abs(body.linear.y) < 0.01
+    assert tap.got['odom'][-1].header.frame_id == 'odom'
+    assert tap.got['odom'][-1].child_frame_id == 'base_link'
+
+    tap.destroy_timer(drive)
+    n = len(tap.got['wheel_commands'])
+    assert stop(controller, executor) == 0                  # Ctrl-C: rest, then exit
+    last = tap.got['wheel_commands'][n:][-1].points[0]
+    assert list(last.velocities) == [0.0] * 8
+    assert stop(fake, executor) == 0
+    for proc in (controller, fake):
+        assert 'Traceback' not in output(proc)
+
+
+def test_keyboard_teleop_on_a_terminal_publishes_keys_and_zero_on_exit(local, processes):
+    ctx, executor, tap = local
+    master, slave = pty.openpty()
+    try:
+        teleop = processes('teleop_keyboard', stdin=slave, stdout=slave)
+        os.close(slave)
+        seen = b''
+        deadline = time.monotonic() + 20.0
+        while b'Ctrl-C' not in seen:                        # the key help is printed
+            assert time.monotonic() < deadline, seen
+            if select.select([master], [], [], 0.1)[0]:
+                seen += os.read(master, 4096)
+        got = tap.got['cmd_vel/joy']
+        wait_for(executor, lambda: got, timeout=20.0, what='the first Twist')
+        os.write(master, b'i')
+        wait_for(executor, lambda: (got[-1].linear.x, got[-1].angular.z) == (0.3, 0.0),
+                 what='forward Twist')
+        assert stop(teleop, executor) == 0
+        assert (got[-1].linear.x, got[-1].linear.y, got[-1].angular.z) == (0.0, 0.0, 0.0)
+        assert 'Traceback' not in output(teleop)
+    finally:
+        os.close(master)
