@@ -171,8 +171,10 @@ def test_ramps_down_to_rest_within_limits_after_the_command_timeout(rig):
     # i.e. linear at 1 m/s^2 (the limit) down to 0.125 m/s, then a proportional tail
     expected = [rho[first - 1]]
     for _ in range(first, len(rho)):
-        expected.append(expected[-1] - min(1.0, 8.0 * expected[-1]) * 0.05)
+        new = expected[-1] - min(1.0, 8.0 * expected[-1]) * 0.05
+        expected.append(0.0 if new <= 0.005 else new)     # the last 5 mm/s in one step
     np.testing.assert_allclose(rho[first:], expected[1:], rtol=1e-9, atol=1e-9)
+    assert rho[-1] == 0.0                                       # at rest, not creeping
     assert np.min(np.diff(rho[first:])) >= -0.05 * (1 + 1e-9)   # within rho_accel_max
     cmds = [c for c in r.tap.got['wheel_commands'] if convert.stamp_ns(c.header.stamp) > t_stop]
     steer = np.array([c.points[0].positions[:4] for c in cmds])

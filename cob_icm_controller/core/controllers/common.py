@@ -43,6 +43,8 @@ def limit_targets(model: BaseModel, targets) -> np.ndarray:
 class RhoControl:
     """rho controlled on its own: proportional with an acceleration limit."""
 
+    SNAP = 0.005    # m/s
+
     def __init__(self, gain: float, accel_max: float) -> None:
         """Store the gain (1/s) and the acceleration limit (m/s^2)."""
         self.gain = gain
@@ -52,11 +54,13 @@ class RhoControl:
 
     def step(self, rho_target: float, dt: float, rho_max: float = np.inf) -> float:
         """Advance rho one step towards ``rho_target``, never above ``rho_max``."""
-        rate = self.gain * (rho_target - self.rho)
-        rate = min(max(rate, -self.accel_max), self.accel_max)
-        # never overshoot the target within one step
+        error = rho_target - self.rho
+        rate = min(max(self.gain * error, -self.accel_max), self.accel_max)
         new = self.rho + rate * dt
-        if (rho_target - self.rho) * (rho_target - new) < 0.0:
+        # never overshoot, and finish the exponential tail: within SNAP of the target
+        # (0.07 rad/s of drive on Care-O-bot 3) the last step goes all the way, so that
+        # the base really comes to rest instead of creeping towards it
+        if error * (rho_target - new) < 0.0 or abs(rho_target - new) <= self.SNAP:
             new = rho_target
         new = min(max(new, 0.0), rho_max)
         self.rho_dot = (new - self.rho) / dt
