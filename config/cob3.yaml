@@ -35,7 +35,7 @@
 icm_controller:
   ros__parameters:
     rate_hz: 20.0                # Hz, the paper's 50 ms control step
-    controller: paper            # paper | direct
+    controller: paper            # paper | direct | sphere
     command_timeout: 0.5         # s; after it the base ramps down to rest
     feedback_timeout: 0.5        # s; joint_states older than this are stale (diagnostics)
     # input sources, highest priority first, and their priorities
@@ -63,6 +63,20 @@ icm_controller:
     # wheels' 1.5 m/s^2 so that steering has headroom
     rho_gain: 8.0                # 1/s
     rho_accel_max: 1.0           # m/s^2
+    # the sphere controller (controller: sphere), past the paper; see
+    # cob_icm_controller/core/controllers/sphere.py. Its own tuning, not the paper's:
+    sphere_k_att: 10.0           # 1/s, geodesic attraction
+    sphere_v_max: 9.42477796076938   # rad/s (3 pi), ICM speed cap on the sphere
+    sphere_clearance: 0.12       # rad, keep-out round each singular point (~0.125 m ICM-axis)
+    sphere_influence: 0.35       # rad, where a singular point starts to bend the path
+    sphere_push: 20.0            # 1/s, push back out if ever inside the keep-out radius
+    sphere_margin: 0.995         # fraction of each motor limit the planner uses
+    sphere_k_near: 6.0           # 1/s, ICM speed cap per rad of distance to a singular point
+    sphere_headroom: 0.9         # fraction of the drive-rate limit rho may use while turning
+    sphere_turn_share: 0.5       # fraction of drive acceleration the ICM motion may use
+    sphere_flip_margin: 0.3      # rad of steering a drive reversal must save
+    sphere_flip_reach: 0.5       # rad: at speed, reverse the drives only for near reversals
+    sphere_flip_speed: 0.2       # m/s: below this a drive reversal is always allowed
 
 fake_base:
   ros__parameters:

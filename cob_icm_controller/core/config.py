@@ -7,6 +7,7 @@ nodes get the values through ROS parameters; ``cob-icm sim`` reads the same file
 
 from __future__ import annotations
 
+from dataclasses import fields
 import os
 from pathlib import Path
 import sys
@@ -15,11 +16,14 @@ import yaml
 
 from .base import BaseConfig, ConfigError
 from .controllers.common import ControllerConfig
+from .controllers.sphere import SphereGains
 from .plant import PlantConfig
 from .potential import PotentialGains
 
 PACKAGE = 'cob_icm_controller'
 GAIN_NAMES = ('k_p', 'eta', 'r_0', 'a', 'b', 'k_nu', 'v_max', 'virtual_mass')
+#: the sphere controller's tuning, as ROS parameters ``sphere_<field>``
+SPHERE_NAMES = tuple(f.name for f in fields(SphereGains))
 
 
 def config_dir() -> Path:
@@ -85,8 +89,10 @@ def base_config(params: dict) -> BaseConfig:
 def controller_config(params: dict) -> ControllerConfig:
     """Build the controller's gains from parameters (defaults where missing)."""
     gains = PotentialGains(**{k: float(params[k]) for k in GAIN_NAMES if k in params})
+    sphere = SphereGains(**{k: float(params[f'sphere_{k}']) for k in SPHERE_NAMES
+                            if f'sphere_{k}' in params})
     extra = {k: float(params[k]) for k in ('rho_gain', 'rho_accel_max') if k in params}
-    return ControllerConfig(gains=gains, **extra)
+    return ControllerConfig(gains=gains, sphere=sphere, **extra)
 
 
 def plant_config(params: dict) -> PlantConfig:
