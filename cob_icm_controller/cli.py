@@ -155,17 +155,12 @@ def _csv(choices):
     return parse
 
 
-def _not_yet(name: str):
-    def run(args) -> int:
-        raise CliError(f'`cob-icm {name}` is not implemented yet')
-    return run
-
-
 def build_parser() -> argparse.ArgumentParser:
     """Return the parser of ``cob-icm`` and its subcommands."""
     from .core.controllers import CONTROLLERS
     from .core.scenarios import SCENARIOS
-    parser = _Parser(prog='cob-icm', description=__doc__.splitlines()[0])
+    parser = _Parser(prog='cob-icm', description='The command line of cob_icm_controller: '
+                     'demo, sim, bench, record, replay, plot, info.')
     sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
 
     p = sub.add_parser('sim', help='closed loop without ROS: controller core + plant')
@@ -211,13 +206,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--jobs', type=int, default=None, help='parallel runs (default: cores)')
     p.set_defaults(func=cmd_bench)
 
-    for name, text in (('record', 'record live topics into a rosbag2 bag'),
-                       ('replay', 'republish a bag with its recorded timing'),
-                       ('plot', "the paper's figures from a recorded run"),
-                       ('info', 'topics, types, counts and duration of a bag')):
-        p = sub.add_parser(name, help=text + ' (not implemented yet)')
-        p.add_argument('rest', nargs=argparse.REMAINDER)
-        p.set_defaults(func=_not_yet(name))
+    from .bag.commands import add_parsers
+    add_parsers(sub)
     return parser
 
 

@@ -1,0 +1,67 @@
+"""Cost of one control cycle of the core, per controller and wheel count.
+
+Run: ./run python benchmarks/core_cycle.py
+Prints the median and p99 (us) of one controller step, measured on a random-target run of
+each controller for N = 4, 8, 16 and 64 wheels (on an ellipse, Care-O-bot 3 modules), and
+the plant's integration of one 50 ms cycle, all in one run.
+"""
+
+import math
+import time
+
+import numpy as np
+
+from cob_icm_controller.core.base import BaseConfig, BaseModel
+from cob_icm_controller.core.controllers import CONTROLLERS, ControllerConfig, make_controller
+from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
+from cob_icm_controller.core.scenarios import make_scenario
+
+
+def layout(n: int) -> BaseConfig:
+    """Return n modules on a 0.235 m x 0.185 m ellipse (n = 4 is Care-O-bot 3's rectangle)."""
+    if n == 4:
+        return BaseConfig()
+    angles = np.linspace(0, 2 * math.pi, n, endpoint=False) + math.pi / n
+    return BaseConfig(axes=tuple((0.3 * math.cos(a), 0.24 * math.sin(a)) for a in angles))
+
+
+def measure(name: str, base: BaseConfig, cycles: int = 1500):
+    """Return per-cycle controller and plant times (us) over a random run."""
+    model = BaseModel(base)
+    ctrl = make_controller(name, model, ControllerConfig(), 0.05)
+    plant = WheelModulePlant(base, PlantConfig())
+    ctrl.reset(plant.state)
+    scenario = make_scenario('random', cycles * 0.05, seed=1)
+    t_ctrl, t_plant = [], []
+    state = plant.state
+    for k in range(cycles):
+        target = scenario.target(k * 0.05)
+        t0 = time.perf_counter()
+        cmd = ctrl.step(target, state)
+        t1 = time.perf_counter()
+        plant.command(cmd)
+        state = plant.advance(0.05)
+        t2 = time.perf_counter()
+        t_ctrl.append(t1 - t0)
+        t_plant.append(t2 - t1)
+    return np.array(t_ctrl) * 1e6, np.array(t_plant) * 1e6
+
+
+def main() -> None:
+    """Print the table."""
+    print(f'{"controller":<10}{"wheels":>7}{"step median us":>16}{"step p99 us":>13}'
+          f'{"plant median us":>17}{"vs paper N=4":>14}')
+    reference = None
+    for name in sorted(CONTROLLERS):
+        for n in (4, 8, 16, 64):
+            ctrl, plant = measure(name, layout(n))
+            med = float(np.median(ctrl))
+            if name == 'paper' and n == 4:
+                reference = med
+            ratio = f'{med / reference:.2f}x' if reference else '—'
+            print(f'{name:<10}{n:>7}{med:>16.0f}{np.percentile(ctrl, 99):>13.0f}'
+                  f'{np.median(plant):>17.0f}{ratio:>14}')
+
+
+if __name__ == '__main__':
+    main()
