@@ -71,7 +71,8 @@ icm_controller:
     sphere_influence: 0.35       # rad, where a singular point starts to bend the path
     sphere_push: 20.0            # 1/s, push back out if ever inside the keep-out radius
     sphere_margin: 0.995         # fraction of each motor limit the planner uses
-    sphere_k_near: 6.0           # 1/s, ICM speed cap per rad of distance to a singular point
+    sphere_k_near: 3.0           # 1/s, ICM speed cap per rad of distance to a singular point
+    #                              (near one the steering rate is about k_near: this keeps it low)
     sphere_headroom: 0.9         # fraction of the drive-rate limit rho may use while turning
     sphere_turn_share: 0.5       # fraction of drive acceleration the ICM motion may use
     sphere_flip_margin: 0.3      # rad of steering a drive reversal must save

@@ -45,7 +45,7 @@ class SphereGains:
     # near a singular point the steering a given ICM speed needs grows like 1/distance and
     # its rate of change like 1/distance^2: the speed is capped at k_near * distance so the
     # wheels can always still turn the ICM aside within their acceleration
-    k_near: float = 6.0           # 1/s
+    k_near: float = 3.0           # 1/s
     headroom: float = 0.9         # fraction of the drive-rate limit rho may use
     # moving the ICM changes the wheel speeds (rho times the gradient of eq 11): this
     # fraction of each drive's acceleration is what the ICM motion may use; the rest is
