@@ -33,6 +33,37 @@ def _positive(text: str) -> float:
     return value
 
 
+#: the longest run a command accepts (s): 11.6 days of simulated time
+MAX_DURATION = 1e6
+
+
+def _duration(text: str) -> float:
+    value = _positive(text)
+    if value > MAX_DURATION:
+        raise argparse.ArgumentTypeError(f'at most {MAX_DURATION:g} s, got {text!r}')
+    return value
+
+
+def _natural(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {text!r}')
+    return value
+
+
+def _count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {text!r}')
+    return value
+
+
 def _json_default(value):
     if hasattr(value, 'item'):
         return value.item()
@@ -74,20 +105,23 @@ def format_metrics(metrics: dict) -> str:
 def cmd_sim(args) -> int:
     """Run the closed loop without ROS and report the section-5 metrics."""
     from .core.base import ConfigError
-    from .core.config import load_all
+    from .core.config import load_all, number
     from .core.scenarios import make_scenario
     from .core.sim import simulate
     try:
         base, ctrl_cfg, plant_cfg, params = load_all(args.config)
         scenario = make_scenario(args.scenario, args.duration, args.seed)
-        rate = float(params.get('rate_hz', 20.0))
+        rate = number(params, 'rate_hz', 20.0)
         result = simulate(scenario, args.controller, base=base, controller_config=ctrl_cfg,
                           plant_config=plant_cfg, rate_hz=rate, progress=True)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if args.plot:
         from .plots import plot_sim
-        written = plot_sim(result, args.plot)
+        try:
+            written = plot_sim(result, args.plot)
+        except (OSError, ValueError) as exc:
+            raise CliError(f'cannot write figures to {args.plot}: {exc}') from None
         print(f'figures: {", ".join(str(p) for p in written)}', file=sys.stderr)
     if args.json:
         print_json(result.metrics)
@@ -165,8 +199,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser('sim', help='closed loop without ROS: controller core + plant')
     p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS))
-    p.add_argument('--duration', type=_positive, help='s (scenario default if omitted)')
-    p.add_argument('--seed', type=int, default=None, help='random scenarios (default 1)')
+    p.add_argument('--duration', type=_duration, help='s (scenario default if omitted)')
+    p.add_argument('--seed', type=_natural, default=None, help='random scenarios (default 1)')
     p.add_argument('--controller', default='paper', choices=sorted(CONTROLLERS))
     p.add_argument('--config', default=None,
                    help='parameter file or layout name (default: config/cob3.yaml)')
@@ -177,8 +211,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser('demo', help='icm_controller, fake_base and scenario_player in one '
                        'process on ROS 2; metrics measured on the topics, bag and figures')
     p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS))
-    p.add_argument('--duration', type=_positive, help='s (scenario default if omitted)')
-    p.add_argument('--seed', type=int, default=None, help='random scenarios (default 1)')
+    p.add_argument('--duration', type=_duration, help='s (scenario default if omitted)')
+    p.add_argument('--seed', type=_natural, default=None, help='random scenarios (default 1)')
     p.add_argument('--controller', default=None, choices=sorted(CONTROLLERS),
                    help='controller core (default: the parameter file\'s)')
     p.add_argument('--out', default='runs', metavar='DIR',
@@ -200,10 +234,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument('--scenarios', type=_csv(sorted(SCENARIOS)), default=list(STANDARD))
     p.add_argument('--controllers', type=_csv(sorted(CONTROLLERS)),
                    default=sorted(CONTROLLERS))
-    p.add_argument('--random-duration', type=_positive, default=7200.0,
+    p.add_argument('--random-duration', type=_duration, default=7200.0,
                    help="s of the random scenario (default 7200, the paper's 2 h)")
-    p.add_argument('--seed', type=int, default=1)
-    p.add_argument('--jobs', type=int, default=None, help='parallel runs (default: cores)')
+    p.add_argument('--seed', type=_natural, default=1)
+    p.add_argument('--jobs', type=_count, default=None, help='parallel runs (default: cores)')
     p.set_defaults(func=cmd_bench)
 
     from .bag.commands import add_parsers

@@ -83,9 +83,11 @@ def plot_run(out_dir, model: BaseModel, gains: PotentialGains, *, t, target, icm
     (K, 2) for Fig. 8c when the controller has them.  Long runs (over 60 s unless
     ``long_run`` says) get Fig. 9 instead of the time plots.
     """
+    t = np.asarray(t)
+    if t.size < 2:
+        raise ValueError(f'a run of {t.size} cycle(s) has nothing to plot')
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    t = np.asarray(t)
     long_run = (t[-1] - t[0] > 60.0) if long_run is None else long_run
     written = []
     limit = model.config.max_steer_rate
@@ -161,10 +163,13 @@ def plot_run(out_dir, model: BaseModel, gains: PotentialGains, *, t, target, icm
     fig, ax = plt.subplots(figsize=(7, 4.2))
     points = actual if actual is not None else icm
     moving = points[:, 0] > 0.01 * model.config.max_wheel_speed
-    h = ax.hist2d(points[moving, 1], points[moving, 2], bins=[180, 90],
-                  range=[[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]], cmap='Blues', cmin=1,
-                  norm=matplotlib.colors.LogNorm())
-    fig.colorbar(h[3], ax=ax, label='samples')
+    if moving.any():
+        h = ax.hist2d(points[moving, 1], points[moving, 2], bins=[180, 90],
+                      range=[[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]], cmap='Blues', cmin=1,
+                      norm=matplotlib.colors.LogNorm())
+        fig.colorbar(h[3], ax=ax, label='samples')
+    else:
+        ax.text(0.0, 0.0, 'the base did not move', ha='center', va='center')
     _plane(ax, model, gains)
     ax.set_title(f'Accumulated ICM configurations (Fig. 9a) {title}')
     written.append(_save(fig, out / 'fig9a_icm_configurations.png'))

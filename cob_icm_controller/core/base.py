@@ -42,6 +42,8 @@ COB3_DRIVE_JOINTS = ('fl_caster_r_wheel_joint', 'bl_caster_r_wheel_joint',
 
 def _check_range(name: str, value: float, low: float, high: float,
                  low_open: bool = False) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'parameter {name} must be a number, got {value!r}')
     ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
     if not ok:
         bracket = '(' if low_open else '['
@@ -67,13 +69,20 @@ class BaseConfig:
 
     def __post_init__(self) -> None:
         """Validate every value; raise ConfigError naming the first bad one."""
-        axes = tuple(tuple(float(c) for c in a) for a in self.axes)
+        try:
+            axes = tuple(tuple(a) for a in self.axes)
+        except TypeError:
+            raise ConfigError(f'parameter axes must be a list of (x, y) pairs, '
+                              f'got {self.axes!r}') from None
         object.__setattr__(self, 'axes', axes)
         if len(axes) < 3 or any(len(a) != 2 for a in axes):
             raise ConfigError(f'parameter axes needs at least 3 (x, y) pairs, got {len(axes)}')
         for x, y in axes:
             _check_range('axes', x, -100.0, 100.0)
             _check_range('axes', y, -100.0, 100.0)
+        axes = tuple((float(x), float(y)) for x, y in axes)
+        object.__setattr__(self, 'axes', axes)
+        for x, y in axes:
             if math.hypot(x, y) < 1e-3:
                 raise ConfigError('parameter axes: a steering axis at the base centre '
                                   'makes eq 13 undefined; offsets must be >= 1 mm')
@@ -84,6 +93,12 @@ class BaseConfig:
         for name in ('max_steer_rate', 'max_steer_accel', 'max_drive_rate', 'max_drive_accel'):
             _check_range(name, getattr(self, name), 0.0, 1e4, low_open=True)
         n = len(axes)
+        for name in ('steer_joints', 'drive_joints'):
+            names = getattr(self, name)
+            if isinstance(names, str) or not isinstance(names, (list, tuple)) or \
+                    not all(isinstance(j, str) and j for j in names):
+                raise ConfigError(f'parameter {name} must be a list of joint names, '
+                                  f'got {names!r}')
         steer, drive = tuple(self.steer_joints), tuple(self.drive_joints)
         if n != 4 and steer == COB3_STEER_JOINTS:       # other layouts get generated names
             steer = tuple(f'wheel{i}_steer_joint' for i in range(n))
@@ -112,7 +127,10 @@ class BaseConfig:
         names = {f.name for f in fields(cls)}
         kwargs = {k: v for k, v in values.items() if k in names}
         if 'axes_x' in values or 'axes_y' in values:
-            xs, ys = list(values.get('axes_x', [])), list(values.get('axes_y', []))
+            xs, ys = values.get('axes_x', []), values.get('axes_y', [])
+            if not isinstance(xs, (list, tuple)) or not isinstance(ys, (list, tuple)):
+                raise ConfigError('parameters axes_x and axes_y must be lists of numbers, '
+                                  f'got {xs!r} and {ys!r}')
             if len(xs) != len(ys):
                 raise ConfigError('parameters axes_x and axes_y must have the same length')
             kwargs['axes'] = tuple(zip(xs, ys))

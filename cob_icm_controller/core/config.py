@@ -70,7 +70,7 @@ def load_params(path: str | os.PathLike | None, node: str) -> dict:
     try:
         with open(path, encoding='utf-8') as f:
             data = yaml.safe_load(f) or {}
-    except (OSError, yaml.YAMLError) as exc:
+    except (OSError, yaml.YAMLError, UnicodeDecodeError) as exc:
         raise ConfigError(f'cannot read {path}: {exc}'.splitlines()[0]) from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path} is not a ROS parameter file (no node sections)')
@@ -81,6 +81,14 @@ def load_params(path: str | os.PathLike | None, node: str) -> dict:
     return params
 
 
+def number(params: dict, name: str, default=None) -> float:
+    """Return parameter ``name`` as a float; ConfigError naming it if it is not a number."""
+    value = params.get(name, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f'parameter {name} must be a number, got {value!r}')
+    return float(value)
+
+
 def base_config(params: dict) -> BaseConfig:
     """Build the base's geometry and limits from parameters."""
     return BaseConfig.from_dict(params)
@@ -88,19 +96,19 @@ def base_config(params: dict) -> BaseConfig:
 
 def controller_config(params: dict) -> ControllerConfig:
     """Build the controller's gains from parameters (defaults where missing)."""
-    gains = PotentialGains(**{k: float(params[k]) for k in GAIN_NAMES if k in params})
-    sphere = SphereGains(**{k: float(params[f'sphere_{k}']) for k in SPHERE_NAMES
+    gains = PotentialGains(**{k: number(params, k) for k in GAIN_NAMES if k in params})
+    sphere = SphereGains(**{k: number(params, f'sphere_{k}') for k in SPHERE_NAMES
                             if f'sphere_{k}' in params})
-    extra = {k: float(params[k]) for k in ('rho_gain', 'rho_accel_max') if k in params}
+    extra = {k: number(params, k) for k in ('rho_gain', 'rho_accel_max') if k in params}
     return ControllerConfig(gains=gains, sphere=sphere, **extra)
 
 
 def plant_config(params: dict) -> PlantConfig:
     """Build the wheel-module plant's settings from fake_base parameters."""
-    kwargs = {k: float(params[k]) for k in ('delay', 'steer_position_gain', 'command_timeout')
+    kwargs = {k: number(params, k) for k in ('delay', 'steer_position_gain', 'command_timeout')
               if k in params}
     if 'rate_hz' in params:
-        rate = float(params['rate_hz'])
+        rate = number(params, 'rate_hz')
         if not rate > 0:
             raise ConfigError(f'parameter rate_hz = {rate!r} must be positive')
         kwargs['step'] = 1.0 / rate

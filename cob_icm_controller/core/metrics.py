@@ -19,22 +19,23 @@ SETTLE_FLOOR = 1e-3
 FAR_ICM = 10.0
 
 
-def _finite_or_none(value) -> float | None:
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-def settle_times(t_actual, times, index, error, tolerance):
+def settle_times(t_actual, times, index, error, tolerance, already=None):
     """Return per-target settle times (s, NaN when unsettled) of a piecewise target run.
 
     ``t_actual`` (K,) are the sample times, ``index`` (K,) the target in force for each sample,
     ``error`` (K,) the twist error rho(t - t_d) and ``tolerance`` (K,) the allowed error.
+    ``already`` (per target, optional) marks targets the base met when they began: they are
+    no new target to settle on and count neither as settled nor as unsettled.
+    Returns ``(settle, counted)``.
     """
     ok = error <= tolerance
     n_targets = len(times)
     settle = np.full(n_targets, np.nan)
     starts = np.searchsorted(index, np.arange(n_targets), side='left')
     ends = np.searchsorted(index, np.arange(n_targets), side='right')
+    counted = ends > starts
+    if already is not None:
+        counted &= ~np.asarray(already, dtype=bool)
     for j in range(n_targets):
         s, e = starts[j], ends[j]
         if s == e:
@@ -42,13 +43,16 @@ def settle_times(t_actual, times, index, error, tolerance):
         k = np.argmax(ok[s:e])
         if ok[s + k]:
             settle[j] = t_actual[s + k] - times[j]
-    return settle, ends > starts
+    return settle, counted
 
 
 def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cmd,
                     steer_angle, steer_rate, drive_rate, target_limited, target_index,
-                    target_times) -> dict:
-    """Compute the section-5 metrics; arrays are per cycle (K, ...) as named."""
+                    target_times, initial_twist=None) -> dict:
+    """Compute the section-5 metrics; arrays are per cycle (K, ...) as named.
+
+    ``initial_twist`` is the base's twist before the first sample (at rest if omitted).
+    """
     cfg = model.config
     d_max = model.d_max
     steer_abs = np.abs(np.asarray(steer_rate_cmd))
@@ -59,7 +63,16 @@ def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cm
                                 target_limited[:, 2], d_max)
     error = twist_norm(twist - target_twist, d_max)
     tolerance = np.maximum(0.05 * target_limited[:, 0], SETTLE_FLOOR)
-    settle, present = settle_times(t_actual, target_times, target_index, error, tolerance)
+    # a target the base already met when it began (the rest it starts from, say) is no
+    # new target: it would count as settled at the first sample
+    before = np.vstack([np.zeros((1, 3)) if initial_twist is None
+                        else np.asarray(initial_twist, dtype=float)[None, :], twist[:-1]])
+    first = np.searchsorted(target_index, np.arange(len(target_times)), side='left')
+    first = np.minimum(first, max(len(target_index) - 1, 0))
+    already = (twist_norm(before[first] - target_twist[first], d_max)
+               <= tolerance[first]) if len(target_index) else None
+    settle, present = settle_times(t_actual, target_times, target_index, error, tolerance,
+                                   already)
     rho_actual = twist_norm(twist, d_max)
     moving = rho_actual > 0.01 * cfg.max_wheel_speed
     distance = model.icm_axis_distance(twist).min(axis=-1)
@@ -78,7 +91,7 @@ def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cm
         'min_icm_wheel_distance': min_distance if min_distance < FAR_ICM else None,
         'max_slip': float(slip.max()) if slip.size else 0.0,
         'rms_slip': float(np.sqrt(np.mean(slip * slip))) if slip.size else 0.0,
-        'mean_settle_time': _finite_or_none(settled.mean()) if settled.size else None,
+        'mean_settle_time': float(settled.mean()) if settled.size else None,
         'unsettled_targets': int(np.sum(present & ~np.isfinite(settle))),
         'rms_twist_error': float(np.sqrt(np.mean(error * error))) if error.size else 0.0,
     }

@@ -38,10 +38,7 @@ class PotentialGains:
         for name, low, high in (('k_p', 0.0, 1e4), ('eta', 0.0, 1e4), ('r_0', 0.0, 100.0),
                                 ('a', 0.0, 10.0), ('b', 0.0, 10.0), ('k_nu', 0.0, 1e4),
                                 ('v_max', 0.0, 1e3), ('virtual_mass', 0.0, 1e3)):
-            value = getattr(self, name)
-            if not isinstance(value, (int, float)):
-                raise ConfigError(f'parameter {name} must be a number, got {value!r}')
-            _check_range(name, float(value), low, high, low_open=name != 'eta')
+            _check_range(name, getattr(self, name), low, high, low_open=name != 'eta')
 
 
 def ellipsoidal_distance(x, singular, a: float, b: float) -> np.ndarray:

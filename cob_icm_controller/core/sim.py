@@ -65,6 +65,9 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     plant = WheelModulePlant(base, plant_config or PlantConfig(), initial_state)
     ctrl.reset(plant.state)
     k_total = int(round(scenario.duration / dt))
+    if k_total < 1:
+        raise ValueError(f'a duration of {scenario.duration:g} s is shorter than one control '
+                         f'cycle ({dt:g} s)')
     n = model.n
     times = np.arange(k_total) * dt
     index = scenario.index(times)
@@ -78,6 +81,7 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     wall0 = time.perf_counter()
     next_report = wall0 + 2.0
     state = plant.state
+    initial_twist = model.forward(state.steer_angle, state.steer_rate, state.drive_rate)[0]
     for k in range(k_total):
         cmd = ctrl.step(target[k], state)
         plant.command(cmd)
@@ -93,12 +97,16 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
             debug[name][k] = ctrl.debug[name]
         if progress and (k & 255) == 0 and time.perf_counter() > next_report:
             wall = time.perf_counter() - wall0
-            print(f'\rsim {scenario.name}/{controller}: {times[k]:8.1f} of {scenario.duration:.0f} s'
-                  f' simulated ({100.0 * k / k_total:4.1f} %), {wall:5.1f} s wall',
-                  end='', file=sys.stderr, flush=True)
-            next_report += 1.0
+            tty = sys.stderr.isatty()
+            line = (f'sim {scenario.name}/{controller}: {times[k]:8.1f} of '
+                    f'{scenario.duration:.0f} s simulated ({100.0 * k / k_total:4.1f} %), '
+                    f'{wall:5.1f} s wall')
+            # on a terminal one line rewritten in place, in a log a line every 10 s
+            print('\r' + line if tty else line, end='' if tty else '\n', file=sys.stderr,
+                  flush=True)
+            next_report += 1.0 if tty else 10.0
     wall = time.perf_counter() - wall0
-    if progress and wall > 2.0:
+    if progress and wall > 2.0 and sys.stderr.isatty():
         print(file=sys.stderr)
     log = SimLog(t=times, target=target, target_limited=target_limited, target_index=index,
                  icm=icm, error=debug['error'], force=debug['force'],
@@ -107,7 +115,7 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                               drive_rate_cmd=log.drive_rate_cmd, steer_angle=log.steer_angle,
                               steer_rate=log.steer_rate, drive_rate=log.drive_rate,
                               target_limited=target_limited, target_index=index,
-                              target_times=scenario.times)
+                              target_times=scenario.times, initial_twist=initial_twist)
     metrics.update({'sim_time': k_total * dt, 'wall_time': wall, 'cycles': k_total,
                     'plant_clipped_steps': plant.clipped_steps,
                     'controller': controller, 'scenario': scenario.name,

@@ -116,6 +116,12 @@ def test_cli_sim_json_and_plot(tmp_path):
     (('sim', '--duration', 'nan'), 'positive'),
     (('sim', '--config', '/nonexistent/x.yaml'), 'does not exist'),
     (('sim', '--controller', 'magic'), 'invalid choice'),
+    (('sim', '--duration', '1e15'), 'at most'),
+    (('sim', '--duration', '0.01'), 'shorter than one control cycle'),
+    (('sim', '--seed', '-1'), '--seed'),
+    (('sim', '--plot', '/proc/no/such/dir'), 'cannot write figures'),
+    (('bench', '--jobs', '0'), '--jobs'),
+    (('bench', '--layouts', 'no_such_base'), 'unknown layout'),
 ])
 def test_cli_bad_arguments_give_one_line(args, words):
     proc = _cli(*args)
@@ -123,6 +129,38 @@ def test_cli_bad_arguments_give_one_line(args, words):
     assert 'Traceback' not in proc.stderr
     assert words in proc.stderr
     assert len(proc.stderr.strip().splitlines()) <= 3      # argparse prints usage + error
+
+
+@pytest.mark.parametrize('yaml_text, words', [
+    ('/**:\n  ros__parameters:\n    axes_x: 5\n', 'axes_x'),
+    ('/**:\n  ros__parameters:\n    steer_joints: 3\n', 'steer_joints'),
+    ('icm_controller:\n  ros__parameters:\n    k_p: [1, 2]\n', 'k_p'),
+    ('fake_base:\n  ros__parameters:\n    delay: null\n', 'delay'),
+    ('icm_controller:\n  ros__parameters:\n    rate_hz: [1]\n', 'rate_hz'),
+    ('/**:\n  ros__parameters:\n    d_max: "1.0"\n', 'd_max'),
+    ('/**:\n  ros__parameters:\n    wheel_radius: true\n', 'wheel_radius'),
+])
+def test_cli_wrong_typed_config_names_the_parameter(tmp_path, yaml_text, words):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(yaml_text)
+    proc = _cli('sim', '--config', str(path))
+    assert proc.returncode == 1
+    assert 'Traceback' not in proc.stderr
+    assert words in proc.stderr and len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_plot_of_a_run_without_motion(tmp_path):
+    proc = _cli('sim', '--duration', '0.5', '--plot', str(tmp_path))
+    assert proc.returncode == 0, proc.stderr
+    assert (tmp_path / 'fig9a_icm_configurations.png').stat().st_size > 10_000
+
+
+def test_settle_time_skips_the_rest_the_base_starts_from(fig8_paper):
+    # fig8 starts at rest with a rest target: not a target to settle on; the three moving
+    # targets count, the stop target at 9 s does not settle within its second
+    log = fig8_paper.log
+    assert fig8_paper.metrics['unsettled_targets'] == 1
+    assert fig8_paper.metrics['mean_settle_time'] > 1.0      # no 0.05 s from the start
 
 
 def test_model_default_is_cob3():
