@@ -15,6 +15,18 @@ Arbitration: the freshest Twist of the highest-priority source younger than
 phi and theta: the controller core's rho loop brings the base to rest within its
 acceleration limit and the wheels keep their steering angles.
 
+Bad input: a Twist with a non-finite field is refused whole (``rejected_twists``); a finite
+one with a component beyond 1e6 is first scaled down along its own direction (so that no
+square overflows), and a target beyond the base's limits is scaled down along its (phi,
+theta) by the core (``limited_twists``, once per message tracked).  JointStates are merged
+by joint name (any order, any subset); malformed ones are refused (``rejected_joint_states``).
+Every refusal is logged at most once a second.
+
+Feedback loss: when some wheel joint has not been measured for ``feedback_timeout``
+(checked every cycle), diagnostics go to ERROR (naming the joints in ``stale_joints``) and
+the target becomes rest (rho ramps down within its limit, steering angles held); when
+joint_states come back the core is reset to the measured state, as at start-up.
+
 Start-up: nothing is commanded until every wheel joint has been seen on ``joint_states``;
 then the controller core is reset to the measured state (no jump in any set point).  Until
 then only diagnostics are published (level WARN, "waiting for joint_states").
@@ -125,6 +137,8 @@ class Source:
     received_ns: int | None = None
     received: int = 0
     rejected: int = 0
+    limited: int = 0            # accepted Twists tracked beyond the limits (scaled down)
+    unchecked: bool = False     # the latest Twist has not been compared with the limits yet
 
 
 def select_source(sources: Sequence[Source], now_ns: int, timeout_ns: int) -> Source | None:
@@ -171,6 +185,11 @@ class JointFeedback:
         """Return whether every wheel joint has been measured."""
         return bool(np.all(self.received_ns >= 0))
 
+    def stale(self, now_ns: int, timeout: float) -> list[str]:
+        """Return the joints not measured for ``timeout`` s or longer (or never)."""
+        limit = now_ns - int(round(timeout * 1e9))
+        return [name for name, t in zip(self.names, self.received_ns) if t < 0 or t <= limit]
+
     def age(self, now_ns: int) -> float:
         """Return how old (s) the oldest joint's measurement is (inf when one is missing)."""
         if not self.complete:
@@ -211,6 +230,8 @@ class IcmControllerNode(Node):
         self.cycles = 0
         self.commands_published = 0
         self.rejected_joint_states = 0
+        self.feedback_lost = False                # joint_states older than feedback_timeout
+        self.feedback_losses = 0
         self.last_cycle_ns: int | None = None
         self.last_command_stamp_ns: int | None = None
         self.last_command: WheelCommand | None = None
@@ -236,7 +257,7 @@ class IcmControllerNode(Node):
     # ----------------------------------------------------------------- callbacks
     def _on_twist(self, source: Source, msg: Twist) -> None:
         try:
-            twist = convert.twist_array(msg)
+            twist, _ = convert.bounded_twist(convert.twist_array(msg))
         except convert.MessageError as exc:
             source.rejected += 1
             self.get_logger().warning(f'{source.topic}: refused {exc} '
@@ -246,6 +267,7 @@ class IcmControllerNode(Node):
         source.twist = twist
         source.received_ns = self.get_clock().now().nanoseconds
         source.received += 1
+        source.unchecked = True
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
@@ -269,11 +291,12 @@ class IcmControllerNode(Node):
             self.started = True
             self.get_logger().info('started from the measured wheel states')
         s = self.settings
+        self._watch_feedback(now_ns)
         source = select_source(self.sources, now_ns, int(s.command_timeout * 1e9))
         if source is not self.active:
             self.get_logger().info(f'active source: {source.topic if source else "none"}')
             self.active = source
-        if source is None:                # ramp down to rest, keep the steering angles
+        if source is None or self.feedback_lost:   # ramp down to rest, keep the steering
             target = np.array([0.0, self.target[1], self.target[2]])
         else:
             icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
@@ -281,6 +304,14 @@ class IcmControllerNode(Node):
         self.target = target
         cmd = self.controller.step(target, self.feedback.state())
         limited = self.controller.limited_target(target)
+        if source is not None and source.unchecked:
+            source.unchecked = False
+            if limited[0] < target[0]:
+                source.limited += 1
+                self.get_logger().warning(
+                    f'{source.topic}: Twist beyond the base\'s limits (rho {target[0]:.3g} m/s), '
+                    f'scaled down along its direction to rho {limited[0]:.3g} m/s '
+                    f'({source.limited} so far)', throttle_duration_sec=1.0)
         self._publish_command(cmd, now_ns)
         self.icm_state_pub.publish(convert.vector3_stamped_msg(self.controller.icm, now_ns))
         self.icm_target_pub.publish(convert.vector3_stamped_msg(limited, now_ns))
@@ -288,6 +319,24 @@ class IcmControllerNode(Node):
         self.cmd_vel_active_pub.publish(
             convert.twist_stamped_msg(active_twist, now_ns, 'base_link'))
         self._publish_diagnostics(now_ns, cmd)
+
+    def _watch_feedback(self, now_ns: int) -> None:
+        """Note a loss of joint_states (command rest) and a return (restart from them)."""
+        timeout = self.settings.feedback_timeout
+        stale_joints = self.feedback.stale(now_ns, timeout)
+        stale = bool(stale_joints)
+        if stale and not self.feedback_lost:
+            self.feedback_lost = True
+            self.feedback_losses += 1
+            self.get_logger().error(
+                f'joint_states lost (none for {timeout:g} s from {", ".join(stale_joints)}): '
+                f'commanding rest', throttle_duration_sec=1.0)
+        elif not stale and self.feedback_lost:
+            self.feedback_lost = False
+            self.controller.reset(self.feedback.state())
+            self.target = np.array([0.0, self.controller.phi, self.controller.theta])
+            self.get_logger().info('joint_states back: restarted from the measured wheel '
+                                   'states')
 
     def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
         base = self.settings.base
@@ -309,10 +358,10 @@ class IcmControllerNode(Node):
                 level, message = DiagnosticStatus.OK, 'no fresh command: ramping down to rest'
             else:
                 level, message = DiagnosticStatus.OK, 'no fresh command: at rest'
-            if age > s.feedback_timeout:
-                level = DiagnosticStatus.WARN
+            if self.feedback_lost:
+                level = DiagnosticStatus.ERROR
                 message = (f'joint_states stale: {age:.3g} s old (feedback_timeout '
-                           f'{s.feedback_timeout:g} s); {message}')
+                           f'{s.feedback_timeout:g} s); commanding rest')
         icm = self.controller.icm
         values = {
             'controller': s.controller,
@@ -325,7 +374,11 @@ class IcmControllerNode(Node):
                                    if cmd is not None else ''),
             'feedback_age': f'{age:.6g}',
             'rejected_twists': str(sum(src.rejected for src in self.sources)),
+            'limited_twists': str(sum(src.limited for src in self.sources)),
             'rejected_joint_states': str(self.rejected_joint_states),
+            'stale_joints': (' '.join(self.feedback.stale(now_ns, s.feedback_timeout))
+                             if self.started else ''),
+            'feedback_losses': str(self.feedback_losses),
             'cycles': str(self.cycles),
         }
         status = DiagnosticStatus(level=level, name=f'{self.get_name()}: ICM control',

@@ -56,6 +56,24 @@ def twist_array(msg: Twist) -> np.ndarray:
     return np.array([msg.linear.x, msg.linear.y, msg.angular.z])
 
 
+#: m/s or rad/s: a Twist with a larger component is scaled down to this before conversion
+#: (no square of a later computation can overflow; far beyond any base's limits)
+TWIST_BOUND = 1e6
+
+
+def bounded_twist(twist: np.ndarray, bound: float = TWIST_BOUND) -> tuple[np.ndarray, bool]:
+    """Return ``twist`` scaled by one positive factor so that no component exceeds ``bound``.
+
+    The direction (and so the ICM's phi and theta) is kept; the flag says whether it was
+    scaled.  Finite input stays finite: 1e308 becomes ``bound`` instead of overflowing into
+    inf in the squares of eq 3.
+    """
+    largest = float(np.max(np.abs(twist)))
+    if largest <= bound:
+        return twist, False
+    return twist * (bound / largest), True
+
+
 def twist_msg(twist: Sequence[float]) -> Twist:
     """Return a Twist for (v_x, v_y, omega)."""
     msg = Twist()

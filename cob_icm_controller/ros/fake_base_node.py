@@ -8,7 +8,17 @@ Topics (relative names; QoS reliable, volatile, depth 10):
   velocity), nav_msgs/Odometry on ``odom`` (``odom_frame`` -> ``base_frame``, pose
   integrated from the forward-kinematics twist) and std_msgs/Float64 on ``wheel_slip``, once
   per integration step of 1/``rate_hz``;
-* with ``publish_clock``: rosgraph_msgs/Clock on ``/clock``.
+* with ``publish_clock``: rosgraph_msgs/Clock on ``/clock``;
+* diagnostic_msgs/DiagnosticArray on ``~/diagnostics`` (``fake_base/diagnostics``; remap it
+  to ``diagnostics`` to merge it with the controller's) once per second of its time: the
+  counts of commands taken, refused (with the last reason), dropped, and of joint_states
+  dropped.
+
+Fault injection: ``drop_probability`` loses each wheel_commands message taken and each
+joint_states message to publish with that probability (draws seeded by ``drop_seed``);
+``extra_delay`` makes commands act that much later (on top of ``delay``) and publishes
+joint_states that much late (the state and stamp of then).  odom and wheel_slip always tell
+what the wheels really do.
 
 The plant (core.plant.WheelModulePlant) enforces the steer/drive rate and acceleration
 limits, delays commands by ``delay`` and brakes the wheels to rest within their limits when
@@ -27,8 +37,10 @@ steps.
 
 from __future__ import annotations
 
+from collections import deque
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -74,7 +86,15 @@ class FakeBaseSettings:
     def __init__(self, values: dict) -> None:
         """Build the core configs (raises ConfigError for unusable values)."""
         self.base = base_config(values)
-        self.plant = plant_config(values)
+        delay, extra = float(values['delay']), float(values['extra_delay'])
+        if delay + extra > 10.0:
+            raise ConfigError(f'parameters delay + extra_delay = {delay + extra!r} s must not '
+                              f'exceed 10.0 s')
+        self.plant = plant_config({**values, 'delay': delay + extra})
+        self.extra_delay = extra
+        self.extra_delay_ns = int(round(extra * 1e9))
+        self.drop_probability = float(values['drop_probability'])
+        self.drop_seed = int(values['drop_seed'])
         self.rate_hz = float(values['rate_hz'])
         self.step_ns = int(round(1e9 / self.rate_hz))
         self.publish_clock = bool(values['publish_clock'])
@@ -120,14 +140,22 @@ class FakeBaseNode(Node):
         self.steps = 0
         self.commands_received = 0
         self.commands_refused = 0
-        self.last_command_stamp_ns: int | None = None
+        self.commands_dropped = 0
+        self.joint_states_dropped = 0
+        self.last_refusal = ''
+        self.last_command_stamp_ns: int | None = None   # also of dropped ones (lockstep)
         self._last_tick_ns: int | None = None
+        self._rng = np.random.default_rng(s.drop_seed)
+        self._late = self._late_buffer(s, ())           # (ns, state) for extra_delay
+        self._reported = (0, 0, 0)                      # refused, dropped counts last report
+        self._next_report_ns: int | None = None
 
         self._command_sub = self.create_subscription(JointTrajectory, 'wheel_commands',
                                                      self._on_command, QOS)
         self.joint_states_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.odom_pub = self.create_publisher(Odometry, 'odom', QOS)
         self.slip_pub = self.create_publisher(Float64, 'wheel_slip', QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QOS)
                           if s.publish_clock else None)
         self.timer = None
@@ -152,11 +180,27 @@ class FakeBaseNode(Node):
             cmd = convert.wheel_command(msg, base.steer_joints, base.drive_joints)
         except convert.MessageError as exc:
             self.commands_refused += 1
-            self.get_logger().warning(f'refused {exc}', throttle_duration_sec=1.0)
+            self.last_refusal = str(exc)
+            self.get_logger().warning(f'refused {exc} ({self.commands_refused} refused so far)',
+                                      throttle_duration_sec=1.0)
+            return
+        self.last_command_stamp_ns = convert.stamp_ns(msg.header.stamp)
+        if self._lost():
+            self.commands_dropped += 1
             return
         self.plant.command(cmd)
         self.commands_received += 1
-        self.last_command_stamp_ns = convert.stamp_ns(msg.header.stamp)
+
+    def _lost(self) -> bool:
+        """Draw whether the next message is lost (drop_probability)."""
+        p = self.settings.drop_probability
+        return p > 0.0 and bool(self._rng.random() < p)
+
+    @staticmethod
+    def _late_buffer(settings: FakeBaseSettings, items) -> deque:
+        """Return a buffer holding just enough (ns, state) for extra_delay."""
+        size = int(math.ceil(settings.extra_delay * settings.rate_hz)) + 2
+        return deque(items, maxlen=size)
 
     def _on_tick(self) -> None:
         """Advance by the node-clock time since the last tick and publish."""
@@ -198,22 +242,76 @@ class FakeBaseNode(Node):
 
     def _publish(self, ns: int) -> None:
         s = self.settings
-        self.joint_states_pub.publish(convert.joint_state_msg(
-            self.plant.state, s.base.steer_joints, s.base.drive_joints, ns))
+        self._publish_joint_states(ns)
         self.odom_pub.publish(convert.odometry_msg(self.pose, self.twist, ns, s.odom_frame,
                                                    s.base_frame))
         self.slip_pub.publish(Float64(data=self.slip))
+        if self._next_report_ns is None or ns >= self._next_report_ns or ns < (
+                self._next_report_ns - 1_000_000_000):
+            self._next_report_ns = ns + 1_000_000_000
+            self._publish_diagnostics(ns)
+
+    def _publish_joint_states(self, ns: int) -> None:
+        """Publish the wheel states of extra_delay ago (or none, when this one is lost)."""
+        s = self.settings
+        late = self._late
+        late.append((ns, self.plant.state))
+        due = ns - s.extra_delay_ns
+        if late[0][0] > due:                 # nothing old enough yet
+            return
+        while len(late) > 1 and late[1][0] <= due:
+            late.popleft()
+        stamp, state = late[0]
+        if self._lost():
+            self.joint_states_dropped += 1
+            return
+        self.joint_states_pub.publish(convert.joint_state_msg(
+            state, s.base.steer_joints, s.base.drive_joints, stamp))
+
+    def _publish_diagnostics(self, ns: int) -> None:
+        counts = (self.commands_refused, self.commands_dropped, self.joint_states_dropped)
+        new = [now - before for now, before in zip(counts, self._reported)]
+        self._reported = counts
+        if new[0]:
+            level, message = (DiagnosticStatus.WARN,
+                              f'{new[0]} wheel_commands refused, last: {self.last_refusal}')
+        elif new[1] or new[2]:
+            level, message = (DiagnosticStatus.OK,
+                              f'injected loss: {new[1]} wheel_commands, {new[2]} joint_states')
+        else:
+            level, message = DiagnosticStatus.OK, 'running'
+        values = {
+            'commands_received': self.commands_received,
+            'commands_refused': self.commands_refused,
+            'last_refusal': self.last_refusal,
+            'commands_dropped': self.commands_dropped,
+            'joint_states_dropped': self.joint_states_dropped,
+            'plant_steps': self.plant.steps,
+            'clipped_steps': self.plant.clipped_steps,
+            'wheel_slip': f'{self.slip:.6g}',
+        }
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: wheel modules',
+                                  message=message, hardware_id='cob_icm_controller',
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = convert.time_msg(ns)
+        self.diagnostics_pub.publish(array)
 
     # ------------------------------------------------------------- runtime changes
     def _apply_settings(self, settings: FakeBaseSettings) -> None:
         """Take new limits, delay, gains and timeout; the wheels keep their motion."""
-        state = self.plant.state
-        plant = WheelModulePlant(settings.base, settings.plant, state)
-        plant.time = self.plant.time
-        self.plant = plant
-        self.model = BaseModel(settings.base)
+        if (settings.base, settings.plant) != (self.settings.base, self.settings.plant):
+            state = self.plant.state
+            plant = WheelModulePlant(settings.base, settings.plant, state)
+            plant.time = self.plant.time
+            self.plant = plant
+            self.model = BaseModel(settings.base)
+        # else only fault injection changed: the plant keeps its pending commands
+        self._late = self._late_buffer(settings, self._late)
+        rebuilt = self.plant.config is settings.plant
         self.settings = settings
-        self.get_logger().info('parameters changed: plant rebuilt')
+        self.get_logger().info('parameters changed' + (': plant rebuilt' if rebuilt else ''))
 
 
 def main(args=None) -> int:

@@ -113,8 +113,8 @@ CONTROLLER = BASE + (
          constraint=' | '.join(sorted(CONTROLLERS))),
     Spec('command_timeout', 0.5, 'a source is fresh while its last Twist is younger than this; '
          'with no fresh source the base ramps down to rest', 's', 0.001, 60.0),
-    Spec('feedback_timeout', 0.5, 'joint_states older than this are reported stale in '
-         'diagnostics', 's', 0.001, 60.0),
+    Spec('feedback_timeout', 0.5, 'joint_states older than this: diagnostics ERROR and '
+         'the base is brought to rest', 's', 0.001, 60.0),
     Spec('sources', ['cmd_vel/joy', 'cmd_vel/arm', 'cmd_vel/nav', 'cmd_vel'],
          'geometry_msgs/Twist input topics', '', read_only=True,
          constraint='unique topic names, as many as priorities'),
@@ -148,7 +148,7 @@ CONTROLLER = BASE + (
          0.0, 1e3),
     Spec('sphere_margin', 0.995, 'fraction of each motor limit the planner uses', '',
          0.5, 1.0),
-    Spec('sphere_k_near', 6.0, 'ICM speed cap per rad of distance to a singular point',
+    Spec('sphere_k_near', 3.0, 'ICM speed cap per rad of distance to a singular point',
          '1/s', 0.0, 1e3, low_open=True),
     Spec('sphere_headroom', 0.9, 'fraction of the drive-rate limit rho may use while turning',
          '', 0.1, 1.0),
@@ -179,6 +179,13 @@ FAKE_BASE = BASE + (
          read_only=True),
     Spec('odom_frame', 'odom', 'frame of the odometry pose', '', read_only=True),
     Spec('base_frame', 'base_link', 'child frame of the odometry', '', read_only=True),
+    # fault injection (tests): lost and late messages; odom and wheel_slip stay the truth
+    Spec('drop_probability', 0.0, 'each wheel_commands message taken and each joint_states '
+         'message to publish is lost with this probability', '', 0.0, 1.0),
+    Spec('drop_seed', 0, 'seed of the message-loss draws (same seed, same losses)', '',
+         0, 2**31 - 1, read_only=True),
+    Spec('extra_delay', 0.0, 'extra lag of both links: wheel_commands act this much later '
+         '(on top of delay), joint_states are published this much late', 's', 0.0, 1.0),
 )
 
 #: scenario_player's parameters.

@@ -6,13 +6,18 @@ Parameters follow teleop_twist_joy: ``axis_linear.x``, ``axis_linear.y``,
 ``scale_*_turbo`` the speeds while ``enable_turbo_button`` is held.  With
 ``require_enable_button`` the base moves only while ``enable_button`` (the dead-man) or the
 turbo button is held; on release one zero Twist is sent.  A Joy message with fewer axes or
-buttons than configured, or a non-finite axis, is refused with a logged reason.
+buttons than configured, or a non-finite axis, is refused with a reason logged at most once a
+second and counted in diagnostic_msgs/DiagnosticArray on ``~/diagnostics``
+(``teleop_joy/diagnostics``, once a second: ``joy_received``, ``joy_refused``,
+``last_refusal``).  A refused message publishes nothing: a Twist already sent times out in
+the controller.
 """
 
 from __future__ import annotations
 
 import math
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -45,9 +50,29 @@ class JoyTeleopNode(Node):
         self.require_enable = bool(v['require_enable_button'])
         self.deadzone = float(v['deadzone'])
         self.refused = 0
+        self.received = 0
+        self.last_refusal = ''
+        self._reported = 0
         self._moving = False
         self.publisher = self.create_publisher(Twist, 'cmd_vel/joy', QOS)
         self._sub = self.create_subscription(Joy, 'joy', self._on_joy, QOS)
+        self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+
+    def publish_diagnostics(self) -> None:
+        """Publish the Joy counts; WARN when messages were refused since the last report."""
+        new, self._reported = self.refused - self._reported, self.refused
+        level, message = ((DiagnosticStatus.WARN, f'{new} Joy refused, last: '
+                           f'{self.last_refusal}') if new else (DiagnosticStatus.OK, 'running'))
+        values = {'joy_received': self.received, 'joy_refused': self.refused,
+                  'last_refusal': self.last_refusal}
+        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: Joy to Twist',
+                                  message=message, hardware_id='cob_icm_controller',
+                                  values=[KeyValue(key=k, value=str(v))
+                                          for k, v in values.items()])
+        array = DiagnosticArray(status=[status])
+        array.header.stamp = self.get_clock().now().to_msg()
+        self.diagnostics_pub.publish(array)
 
     def _check(self, msg: Joy) -> str | None:
         """Return why a Joy message cannot be used, or None."""
@@ -65,10 +90,13 @@ class JoyTeleopNode(Node):
         return None
 
     def _on_joy(self, msg: Joy) -> None:
+        self.received += 1
         reason = self._check(msg)
         if reason is not None:
             self.refused += 1
-            self.get_logger().warning(f'refused: {reason}', throttle_duration_sec=1.0)
+            self.last_refusal = reason
+            self.get_logger().warning(f'refused: {reason} ({self.refused} refused so far)',
+                                      throttle_duration_sec=1.0)
             return
         turbo = self.turbo_button >= 0 and msg.buttons[self.turbo_button] == 1
         enabled = (not self.require_enable) or msg.buttons[self.enable_button] == 1

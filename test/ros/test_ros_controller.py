@@ -264,7 +264,7 @@ def test_stale_joint_states_are_reported_in_diagnostics(rig):
         if 0.1e9 < t < t_cut:
             assert level == DiagnosticStatus.OK and age <= 0.05, (t, message)
         elif t_cut + 0.35e9 < t <= t_back:
-            assert level == DiagnosticStatus.WARN and 'joint_states stale' in message, t
+            assert level == DiagnosticStatus.ERROR and 'joint_states stale' in message, t
             assert age > 0.3
         elif t > t_back + 0.1e9:
             assert level == DiagnosticStatus.OK, (t, message)

@@ -40,6 +40,39 @@ def limit_targets(model: BaseModel, targets) -> np.ndarray:
     return targets
 
 
+def align_step(model: BaseModel, dt: float, angle, rate, drive_rate, goal,
+               margin: float = 1.0):
+    """One step of turning the wheels to ``goal`` angles with the base at rest, in limits.
+
+    Used at start-up when the measured steering angles fit no ICM: each steering motor
+    approaches its goal near time-optimally within its acceleration (rate sqrt(2 a |err|)
+    with a margin), linearly close to the goal so that the discrete steps converge; the
+    drives only cancel the turning contact point and the coupling, so nothing scrubs and
+    the base does not move.  Returns ``(angle, rate, drive_rate, done)`` for the end of the
+    step; at ``done`` the wheels stand at the goal, at rest.
+    """
+    c = model.config
+    s_max, s_acc = c.max_steer_rate * margin, c.max_steer_accel * margin
+    d_acc = c.max_drive_accel * margin
+    err = goal - angle
+    want = np.sign(err) * np.minimum.reduce([
+        np.full_like(err, s_max), np.sqrt(2.0 * s_acc * 0.8 * np.abs(err)), 5.0 * np.abs(err)])
+    rate_new = np.clip(want, rate - s_acc * dt, rate + s_acc * dt)
+    h = model.coupling - model.d_w / model.r           # drive rate per steering rate
+    drive_new = np.clip(h * rate_new, drive_rate - d_acc * dt, drive_rate + d_acc * dt)
+    angle_new = angle + 0.5 * (rate + rate_new) * dt
+    done = bool(np.all(np.abs(goal - angle_new) < 1e-3) and np.all(np.abs(rate_new) < 0.05)
+                and np.all(np.abs(drive_new) < d_acc * dt))
+    if done:
+        z = np.zeros(model.n)
+        return np.array(goal, dtype=float), z, z.copy(), True
+    return angle_new, rate_new, drive_new, False
+
+
+#: a measured configuration fits an ICM when its steering angles are within this (rad RMS)
+FIT_TOLERANCE = 1e-3
+
+
 class RhoControl:
     """rho controlled on its own: proportional with an acceleration limit."""
 
@@ -90,6 +123,8 @@ class Controller:
         self.debug = {'error': np.zeros(2), 'force': np.zeros(2), 'velocity': np.zeros(2)}
         self._target_key = None
         self._target_limited = np.zeros(3)
+        self.aligning = False
+        self._align_goal = np.zeros(n)
 
     @property
     def icm(self) -> np.ndarray:
@@ -107,9 +142,13 @@ class Controller:
     def reset(self, measured: WheelState) -> None:
         """Start from the measured wheel states: no step in any set point."""
         model = self.model
-        phi, theta, _ = model.fit_icm(measured.steer_angle)
+        phi, theta, err = model.fit_icm(measured.steer_angle)
         twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
         self.phi, self.theta = phi, theta
+        # wheels that fit no ICM are first turned to the fitted configuration, at rest
+        self.aligning = err > FIT_TOLERANCE
+        self._align_goal = model.steer_angles(model.axis_direction(phi, theta),
+                                              measured.steer_angle)[0]
         self.phi_dot = self.theta_dot = 0.0
         self.rho_control.rho = float(twist_norm(twist, model.d_max))
         self.rho_control.rho_dot = 0.0
@@ -123,6 +162,17 @@ class Controller:
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Compute one cycle's wheel set points for target (rho, phi, theta)."""
         raise NotImplementedError
+
+    def _align_command(self) -> WheelCommand:
+        """One start-up alignment cycle (see :func:`align_step`); rho is held at zero."""
+        last = self.last
+        angle, rate, drive, done = align_step(self.model, self.dt, last.steer_angle,
+                                              last.steer_rate, last.drive_rate,
+                                              self._align_goal)
+        if done:
+            self.aligning = False
+        self.rho_control.rho = self.rho_control.rho_dot = 0.0
+        return self._command(angle, rate, drive)
 
     def _command(self, steer_angle, steer_rate, drive_rate) -> WheelCommand:
         """Complete a command: integrate drive angles, difference rates into accelerations."""

@@ -24,6 +24,8 @@ class DirectController(Controller):
 
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Return the set points for one cycle towards ``target`` (rho, phi, theta)."""
+        if self.aligning:
+            return self._align_command()
         model, dt = self.model, self.dt
         rho_d, phi_d, theta_d = self.limited_target(target)
         rho = self.rho_control.step(rho_d, dt, float(model.max_rho(phi_d, theta_d)))

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from ..angles import wrap_scalar
@@ -30,6 +32,8 @@ class PaperController(Controller):
 
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Advance the ICM one step towards ``target`` and return the wheel set points."""
+        if self.aligning:
+            return self._align_command()
         gains = self.config.gains
         dt = self.dt
         rho_d, phi_d, theta_d = self.limited_target(target)
@@ -39,6 +43,13 @@ class PaperController(Controller):
         f_s = repulsive_force(x, self.singular, gains)
         force = f_t + f_s
         x_dot = x_dot + force / gains.virtual_mass * dt
+        # eq 21's nu "ensures that the velocity does not exceed a certain limit": it caps
+        # the attraction; a repulsive force (1/r^3 near a singular point, e.g. when the
+        # wheels start out near one) could still drive the ICM arbitrarily fast, so the
+        # speed itself is held to v_max as well
+        speed = math.hypot(x_dot[0], x_dot[1])
+        if speed > gains.v_max:
+            x_dot = x_dot * (gains.v_max / speed)
         phi = wrap_scalar(self.phi + x_dot[0] * dt)
         theta = self.theta + x_dot[1] * dt
         if abs(theta) > HALF_PI:                # the plane ends at pure rotation

@@ -30,7 +30,7 @@ import math
 import numpy as np
 
 from ..base import WheelCommand, WheelState, _check_range
-from .common import Controller
+from .common import FIT_TOLERANCE, Controller, align_step
 
 
 @dataclass(frozen=True)
@@ -183,7 +183,7 @@ class SphereController(Controller):
         self.w_s = np.clip(measured.steer_rate.astype(float), -self.s_max, self.s_max)
         self.w_d = np.clip(measured.drive_rate.astype(float), -self.d_max_rate, self.d_max_rate)
         self.drive_angle = measured.drive_angle.astype(float).copy()
-        self.aligning = err > 1e-3
+        self.aligning = err > FIT_TOLERANCE
         self.rho_control.rho = abs(self.rho)
         self.last = WheelCommand(self.psi.copy(), self.w_s.copy(), np.zeros(model.n),
                                  self.drive_angle.copy(), self.w_d.copy(), np.zeros(model.n))
@@ -397,30 +397,13 @@ class SphereController(Controller):
     # -------------------------------------------------------------- alignment
     def _align_step(self) -> WheelCommand:
         """Bring inconsistent measured wheels to the fitted configuration, base at rest."""
-        dt = self.dt
         ux, uy, _, _ = self._wheel_terms(self.n)
         goal, _ = self._steer_angles(ux, uy)
-        err = goal - self.psi
-        # near time-optimal within the acceleration (rate sqrt(2 a |err|), with a margin),
-        # linear close to the goal so that the discrete steps converge instead of chattering
-        want = np.sign(err) * np.minimum.reduce([
-            np.full_like(err, self.s_max), np.sqrt(2.0 * self.s_acc * 0.8 * np.abs(err)),
-            5.0 * np.abs(err)])
-        w_s_new = np.clip(want, self.w_s - self.s_acc * dt, self.w_s + self.s_acc * dt)
-        # the drives cancel the turning contact point and coupling: no scrub, base at rest;
-        # any measured motion is braked
-        rho_acc = self.d_acc * self.model.r * 0.5
-        rho_new = math.copysign(max(0.0, abs(self.rho) - rho_acc * dt), self.rho)
-        w_d_new = np.clip(self.h * w_s_new, self.w_d - self.d_acc * dt, self.w_d + self.d_acc * dt)
-        psi_next = self.psi + 0.5 * (self.w_s + w_s_new) * dt
-        done = bool(np.all(np.abs(goal - psi_next) < 1e-3) and np.all(np.abs(w_s_new) < 0.05))
+        psi_next, w_s_new, w_d_new, done = align_step(
+            self.model, self.dt, self.psi, self.w_s, self.w_d, goal, self.gains.margin)
         if done:
-            psi_next = goal
-            w_s_new = np.zeros(self.model.n)
-            w_d_new = np.zeros(self.model.n)
             self.aligning = False
-            rho_new = 0.0
-        return self._emit(self.n, np.zeros(3), rho_new, psi_next, w_s_new, w_d_new)
+        return self._emit(self.n, np.zeros(3), 0.0, psi_next, w_s_new, w_d_new)
 
 
 __all__ = ['SphereController', 'SphereGains']
