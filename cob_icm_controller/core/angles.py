@@ -17,12 +17,6 @@ def diff(a, b):
     return (np.subtract(a, b, dtype=float) + np.pi) % TWO_PI - np.pi
 
 
-def nearest(target, reference):
-    """Return the angle equal to ``target`` modulo 2 pi that lies nearest ``reference``."""
-    reference = np.asarray(reference, dtype=float)
-    return reference + diff(target, reference)
-
-
 def wrap_scalar(angle: float) -> float:
     """Wrap one float angle (rad) into [-pi, pi) without numpy overhead."""
     return (angle + np.pi) % TWO_PI - np.pi

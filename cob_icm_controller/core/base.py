@@ -233,23 +233,6 @@ class BaseModel:
         sign = np.where(moving & use_back, -1.0, 1.0)
         return angle, sign
 
-    def steer_rates_icm(self, phi, theta, phi_dot, theta_dot) -> np.ndarray:
-        """Return the steering rates (rad/s) of an ICM moving at (phi_dot, theta_dot) (eq 10).
-
-        Infinite where the ICM sits on a steering axis (eq 13).
-        """
-        phi = np.asarray(phi, dtype=float)[..., None]
-        theta = np.asarray(theta, dtype=float)[..., None]
-        phi_dot = np.asarray(phi_dot, dtype=float)[..., None]
-        theta_dot = np.asarray(theta_dot, dtype=float)[..., None]
-        cp, sp, ct, st = np.cos(phi), np.sin(phi), np.cos(theta), np.sin(theta)
-        ux = ct * cp - st * self.y / self.d_max
-        uy = ct * sp + st * self.x / self.d_max
-        dux = -ct * sp * phi_dot + (-st * cp - ct * self.y / self.d_max) * theta_dot
-        duy = ct * cp * phi_dot + (-st * sp + ct * self.x / self.d_max) * theta_dot
-        with np.errstate(divide='ignore', invalid='ignore'):
-            return (ux * duy - uy * dux) / (ux * ux + uy * uy)
-
     def drive_rates(self, twist, steer_angle, steer_rate) -> np.ndarray:
         """Return the drive-motor rates (rad/s) that roll each wheel without slip (eq 11).
 

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 import os
 import sys
 import time
@@ -54,7 +54,7 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
     with ProcessPoolExecutor(max_workers=jobs) as pool:
         futures = {pool.submit(_job, grid[i]): i for i in order}
         done = 0
-        for future in _as_completed(futures):
+        for future in as_completed(futures):
             i = futures[future]
             results[i] = future.result()
             done += 1
@@ -64,11 +64,6 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
     return results
-
-
-def _as_completed(futures):
-    from concurrent.futures import as_completed
-    return as_completed(futures)
 
 
 def format_table(rows: list[dict]) -> str:

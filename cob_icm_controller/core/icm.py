@@ -73,15 +73,6 @@ def twist_norm(twist, d_max: float) -> np.ndarray:
     return np.sqrt(twist[..., 0] ** 2 + twist[..., 1] ** 2 + (twist[..., 2] * d_max) ** 2)
 
 
-def unit_sphere(phi, theta) -> np.ndarray:
-    """Return the unit vector of normalised twist (v_x, v_y, omega d_max) for (phi, theta)."""
-    phi = np.asarray(phi, dtype=float)
-    theta = np.asarray(theta, dtype=float)
-    c = np.cos(theta)
-    return np.stack(np.broadcast_arrays(c * np.cos(phi), c * np.sin(phi), np.sin(theta)),
-                    axis=-1)
-
-
 def icm_cartesian(twist) -> np.ndarray:
     """Return the ICM in the robot frame (eq 2), shape (..., 2); +-inf when omega = 0."""
     twist = np.asarray(twist, dtype=float)

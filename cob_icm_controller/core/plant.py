@@ -42,17 +42,6 @@ class PlantConfig:
         _check_range('command_timeout', self.command_timeout, 0.0, 1e3, low_open=True)
 
 
-def ramp(rate, demand, accel_max, duration):
-    """Move ``rate`` linearly towards ``demand``, by at most ``accel_max * duration``.
-
-    Returns ``(new_rate, distance)``: the rate at the end of the step and the angle travelled
-    (exact for the linear change).  Works on floats and on arrays alike.
-    """
-    reach = accel_max * duration
-    new_rate = rate + np.clip(demand - rate, -reach, reach)
-    return new_rate, 0.5 * (rate + new_rate) * duration
-
-
 class WheelModulePlant:
     """N wheel modules with limits, a command delay and a command timeout."""
 

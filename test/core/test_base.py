@@ -115,7 +115,7 @@ def test_eq10_steer_rate_is_derivative_of_eq9(phi, theta, phi_dot, theta_dot):
     if norm.min() < 0.05:          # too close to a singular point for a finite difference
         return
     numeric = diff(np.arctan2(u1[:, 1], u1[:, 0]), np.arctan2(u0[:, 1], u0[:, 0])) / h
-    analytic = MODEL.steer_rates_icm(phi, theta, phi_dot, theta_dot)
+    analytic = MODEL.icm_steering(phi, theta, phi_dot, theta_dot)[2]
     assert_allclose(analytic, numeric, rtol=1e-4, atol=1e-3)
 
 

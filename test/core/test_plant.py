@@ -6,7 +6,7 @@ from numpy.testing import assert_allclose
 import pytest
 
 from cob_icm_controller.core.base import BaseConfig, WheelCommand
-from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant, ramp
+from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
 
 BASE = BaseConfig()
 wild = st.floats(-500.0, 500.0)
@@ -38,13 +38,14 @@ def test_plant_rates_and_accelerations_never_exceed_limits(sequence, step):
             previous = state
 
 
-def test_ramp_changes_rate_linearly_within_its_reach():
-    rate, dist = ramp(np.array([0.0]), np.array([10.0]), np.array([100.0]), 0.2)
-    assert_allclose(rate, [10.0])              # reachable: linear 0 -> 10 over 0.2 s
-    assert_allclose(dist, [1.0])
-    rate, dist = ramp(np.array([0.0]), np.array([10.0]), np.array([10.0]), 0.2)
-    assert_allclose(rate, [2.0])               # clipped at 10 rad/s^2
-    assert_allclose(dist, [0.2])
+def test_a_step_demand_is_followed_at_the_acceleration_limit():
+    # drive demand 10 rad/s from rest: 20 rad/s^2 for 0.2 s is 4 rad/s, angle 0.4 rad
+    plant = WheelModulePlant(BASE, PlantConfig(delay=0.0, step=0.01))
+    z = np.zeros(4)
+    plant.command(WheelCommand(z, z, z, z, np.full(4, 10.0), z))
+    state = plant.advance(0.2)
+    assert_allclose(state.drive_rate, 4.0, atol=1e-12)
+    assert_allclose(state.drive_angle, 0.4, atol=1e-12)
 
 
 def test_reference_within_limits_is_followed_exactly():

@@ -215,7 +215,7 @@ class SphereController(Controller):
         return angle, sign
 
     # --------------------------------------------------------------- guidance
-    def _field(self, n, target, target_rho_zero: bool):
+    def _field(self, n, target):
         """Return the ICM velocity (tangent at n) the field asks for."""
         g = self.gains
         c = max(-1.0, min(1.0, float(n @ target)))
@@ -318,7 +318,7 @@ class SphereController(Controller):
         gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
         turn = self.gains.turn_share * self.d_acc
         # what the field asks, and what keeps the wheels' rates (least squares)
-        v_field = self._field(n_next, n_t, rho_t == 0.0)
+        v_field = self._field(n_next, n_t)
         y_d = basis.T @ v_field
         # slow down to turn: the rho at which the field's ICM speed fits the drives
         need = float(np.max(np.abs(gb @ y_d)))
