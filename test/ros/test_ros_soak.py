@@ -43,3 +43,14 @@ def test_random_soak_through_both_nodes(tmp_path):
     assert {counts[t] for t in CYCLE_TOPICS} == {int(DURATION * 20) + 1}
     assert {counts[t] for t in STEP_TOPICS} == {int(round((DURATION + 0.05) * 100)) + 1}
     assert sum(counts.values()) == result.messages
+    # and the independent reader opens it with the same topics and counts, and decodes
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_typestore
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with Reader(result.bag) as reader:
+        assert {c.topic: c.msgcount for c in reader.connections} == counts
+        commands = [typestore.deserialize_cdr(raw, conn.msgtype)
+                    for conn, _, raw in reader.messages()
+                    if conn.topic == '/wheel_commands']
+    assert len(commands) == counts['/wheel_commands']
+    assert all(len(c.points[0].velocities) == 8 for c in commands)
