@@ -118,6 +118,8 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                               target_times=scenario.times, initial_twist=initial_twist)
     metrics.update({'sim_time': k_total * dt, 'wall_time': wall, 'cycles': k_total,
                     'plant_clipped_steps': plant.clipped_steps,
+                    # the sphere controller's own last-resort clips (0 for the others)
+                    'controller_clipped_cycles': getattr(ctrl, 'clipped_cycles', 0),
                     'controller': controller, 'scenario': scenario.name,
                     'seed': scenario.seed})
     return SimResult(log, metrics, scenario, model, controller_config)

@@ -320,6 +320,11 @@ class SphereController(Controller):
         # what the field asks, and what keeps the wheels' rates (least squares)
         v_field = self._field(n_next, n_t)
         y_d = basis.T @ v_field
+        if self.rho * rho_t < 0.0:
+            # a drive reversal: rho passes through zero first and the ICM waits, so that
+            # the wheels do not steer while the base barely moves (where a few mm/s of slip
+            # would swing the measured direction of motion about)
+            y_d = np.zeros(2)
         # slow down to turn: the rho at which the field's ICM speed fits the drives
         need = float(np.max(np.abs(gb @ y_d)))
         if need * abs(rho_t) > turn:
