@@ -465,22 +465,9 @@ def add_parsers(subparsers: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run one bag subcommand on its own (what ``cob-icm`` does for it); return the status."""
-    from ..cli import CliError, _Parser
-    parser = _Parser(prog='cob-icm', description='rosbag2 bag subcommands of cob-icm')
-    sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
-    add_parsers(sub)
-    args = parser.parse_args(argv)
-    try:
-        return int(args.func(args) or 0)
-    except CliError as exc:
-        print(f'cob-icm {args.command}: error: {exc}', file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print(f'cob-icm {args.command}: interrupted', file=sys.stderr)
-        return 130
-    except BrokenPipeError:
-        return 1
+    """Run ``cob-icm`` (these subcommands among the others); return the exit status."""
+    from ..cli import main as cli_main
+    return cli_main(argv)
 
 
 main_for_tests = main
