@@ -685,13 +685,12 @@ class BagReader:
         except OSError as err:
             raise BagError(f"cannot read '{mfile.path}': {err.strerror or err}") from None
 
-    def messages(self, topics: Iterable[str] | str | None = None
-                 ) -> Iterator[tuple[str, str, int, int, bytes]]:
-        """Yield (topic, type, log_time_ns, publish_time_ns, cdr bytes) in log-time order."""
+    def _records(self, topics):
+        """Yield (channel, log_time, publish_time, payload), errors as one-line BagErrors."""
         iterator = self._iter(topics)
         while True:
             try:
-                channel, log_time, publish_time, payload = next(iterator)
+                record = next(iterator)
             except StopIteration:
                 return
             except BagError:
@@ -699,6 +698,12 @@ class BagReader:
             except Exception as err:
                 raise BagError(f"cannot read bag '{self._path}': {type(err).__name__}: {err}"
                                ) from None
+            yield record
+
+    def messages(self, topics: Iterable[str] | str | None = None
+                 ) -> Iterator[tuple[str, str, int, int, bytes]]:
+        """Yield (topic, type, log_time_ns, publish_time_ns, cdr bytes) in log-time order."""
+        for channel, log_time, publish_time, payload in self._records(topics):
             yield channel.topic, channel.type_name, log_time, publish_time, payload
 
     def decoded(self, topics: Iterable[str] | str | None = None
@@ -706,17 +711,7 @@ class BagReader:
         """Yield (topic, type, log_time_ns, publish_time_ns, message object) in log-time order."""
         from rclpy.serialization import deserialize_message
         classes: dict[str, Any] = {}
-        iterator = self._iter(topics)
-        while True:
-            try:
-                channel, log_time, publish_time, payload = next(iterator)
-            except StopIteration:
-                return
-            except BagError:
-                raise
-            except Exception as err:
-                raise BagError(f"cannot read bag '{self._path}': {type(err).__name__}: {err}"
-                               ) from None
+        for channel, log_time, publish_time, payload in self._records(topics):
             if channel.message_encoding != 'cdr':
                 raise BagError(
                     f"topic '{channel.topic}' is encoded as '{channel.message_encoding}', not cdr")
