@@ -16,7 +16,7 @@ import yaml
 
 from .base import BaseConfig, ConfigError
 from .controllers.common import ControllerConfig
-from .controllers.sphere import SphereGains
+from .controllers.gains import SphereGains
 from .plant import PlantConfig
 from .potential import PotentialGains
 

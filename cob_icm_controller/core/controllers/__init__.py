@@ -5,7 +5,8 @@ from __future__ import annotations
 from .common import Controller, ControllerConfig, RhoControl
 from .direct import DirectController
 from .paper import PaperController
-from .sphere import SphereController, SphereGains
+from .gains import SphereGains
+from .sphere import SphereController
 
 CONTROLLERS = {
     'paper': PaperController,

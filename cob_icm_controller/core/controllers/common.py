@@ -9,6 +9,7 @@ import numpy as np
 from ..base import BaseModel, ConfigError, WheelCommand, WheelState, _check_range
 from ..icm import twist_norm
 from ..potential import PotentialGains
+from .gains import SphereGains
 
 
 @dataclass(frozen=True)
@@ -16,15 +17,12 @@ class ControllerConfig:
     """Controller settings: the potential-field gains and the independent rho loop."""
 
     gains: PotentialGains = field(default_factory=PotentialGains)
-    sphere: 'SphereGains' = None  # type: ignore[assignment]  # filled in __post_init__
+    sphere: SphereGains = field(default_factory=SphereGains)
     rho_gain: float = 8.0            # 1/s, proportional gain of the rho loop
     rho_accel_max: float = 1.0       # m/s^2, |d rho / dt| limit
 
     def __post_init__(self) -> None:
-        """Validate the rho loop's values; default the sphere controller's tuning."""
-        if self.sphere is None:
-            from .sphere import SphereGains
-            object.__setattr__(self, 'sphere', SphereGains())
+        """Validate the rho loop's values."""
         _check_range('rho_gain', self.rho_gain, 0.0, 1e3, low_open=True)
         _check_range('rho_accel_max', self.rho_accel_max, 0.0, 1e3, low_open=True)
 
