@@ -237,13 +237,13 @@ class SphereController(Controller):
     # ------------------------------------------------------------------- step
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Plan one segment towards target (rho, phi, theta) and return its start."""
-        rho_t, phi_t, theta_t = self.limited_target(target)
-        ct = math.cos(theta_t)
-        n_t = np.array([ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)])
         if self.aligning:
             return self._align_step()
+        rho_t, phi_t, theta_t = self.limited_target(target)
         key = (rho_t, phi_t, theta_t)
         if key != self._choice_key:          # decide once per target: no chattering
+            ct = math.cos(theta_t)
+            n_t = np.array([ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)])
             self._choice_key = key
             self._choice = self._choose_target(rho_t, n_t)
         return self._track_step(*self._choice)
