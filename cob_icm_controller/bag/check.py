@@ -130,8 +130,8 @@ def _settings(config: Any, controller: str | None) -> _Settings:
     fake_rate = float(fake.get('rate_hz', 100.0))
     if not (np.isfinite(rate_hz) and rate_hz > 0 and np.isfinite(fake_rate) and fake_rate > 0):
         raise BagError('rate_hz of icm_controller and fake_base must be positive')
-    sources = tuple(str(s) for s in params.get('sources', ('cmd_vel/joy', 'cmd_vel/arm',
-                                                             'cmd_vel/nav', 'cmd_vel')))
+    default_sources = ('cmd_vel/joy', 'cmd_vel/arm', 'cmd_vel/nav', 'cmd_vel')
+    sources = tuple(str(s) for s in params.get('sources', default_sources))
     priorities = tuple(int(p) for p in params.get('priorities', (100, 50, 10, 0)))
     if len(sources) != len(priorities):
         raise BagError('parameters sources and priorities must have the same length')

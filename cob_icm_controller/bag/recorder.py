@@ -225,7 +225,8 @@ class Recorder:
     def add_topic(self, name: str, type_name: Any, qos: Any = None) -> None:
         """Record ``name`` of ``type_name`` from now on, with subscription QoS ``qos``.
 
-        ``type_name`` is 'pkg/msg/Type', 'pkg/Type' or the message class.  ``qos`` is a QoSProfile, a depth, or None (reliable, volatile, keep last ``depth``);
+        ``type_name`` is 'pkg/msg/Type', 'pkg/Type' or the message class.  ``qos`` is a
+        QoSProfile, a depth, or None (reliable, volatile, keep last ``depth``);
         it is also what the bag's ``offered_qos_profiles`` says, the publishers being
         unknown yet.  Raises BagError for an unknown type or a topic of another type.
         """

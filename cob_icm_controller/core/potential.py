@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from .angles import diff, wrap_scalar
-from .base import ConfigError, _check_range
+from .base import _check_range
 
 
 @dataclass(frozen=True)

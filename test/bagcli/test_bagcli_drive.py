@@ -1,4 +1,4 @@
-"""A bag recorded elsewhere, TwistStamped commands, replayed onto the controller: the base moves."""
+"""A bag recorded elsewhere, with TwistStamped commands, replayed onto the controller."""
 
 from __future__ import annotations
 
@@ -59,8 +59,10 @@ def test_replayed_teleop_bag_drives_the_base(context, executor, tmp_path, vx, vy
         assert time.monotonic() < deadline, 'replay did not finish'
         wait = player.step()
         executor.spin_once(timeout_sec=0.02 if wait is None else min(wait, 0.02))
-    while time.monotonic() < deadline and (not poses or math.hypot(poses[-1].x,
-                                                                    poses[-1].y) < 0.2):
+
+    def moved() -> float:
+        return math.hypot(poses[-1].x, poses[-1].y) if poses else 0.0
+    while time.monotonic() < deadline and moved() < 0.2:
         executor.spin_once(timeout_sec=0.02)
     player.close()
     assert poses, 'no odometry'

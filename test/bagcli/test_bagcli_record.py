@@ -73,8 +73,8 @@ def test_records_discovered_topics_with_adapted_qos(context, executor, node, tmp
     assert {k: len(v) for k, v in read.items()} == recorder.counts
     assert [m.linear.x for _, m in read['/cmd_vel']] == pytest.approx([0.1 * i for i in range(5)])
     assert [m.angular.z for _, m in read['/cmd_vel']] == [1.5 + i for i in range(5)]
-    assert [list(m.velocity) for _, m in read['/joint_states']] == [[0.5, 2.0 * i]
-                                                                   for i in range(5)]
+    expected = [[0.5, 2.0 * i] for i in range(5)]
+    assert [list(m.velocity) for _, m in read['/joint_states']] == expected
     assert [m.data for _, m in read['/chatter']] == [f'hello {i}' for i in range(5)]
     times = [t for topic in read.values() for t, _ in topic]
     wall = time.time_ns()

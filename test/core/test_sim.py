@@ -158,7 +158,6 @@ def test_plot_of_a_run_without_motion(tmp_path):
 def test_settle_time_skips_the_rest_the_base_starts_from(fig8_paper):
     # fig8 starts at rest with a rest target: not a target to settle on; the three moving
     # targets count, the stop target at 9 s does not settle within its second
-    log = fig8_paper.log
     assert fig8_paper.metrics['unsettled_targets'] == 1
     assert fig8_paper.metrics['mean_settle_time'] > 1.0      # no 0.05 s from the start
 

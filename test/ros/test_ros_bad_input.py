@@ -404,8 +404,8 @@ NODES = [(IcmControllerNode, 'icm_controller', CONTROLLER, ('k_p', 3.0)),
 
 
 @pytest.mark.parametrize('make, section, specs, good', NODES, ids=['controller', 'fake_base'])
-def test_every_parameter_refuses_bad_values_at_start_and_at_run_time(context, make, section,
-                                                                      specs, good):
+def test_every_parameter_refuses_bad_values_at_start_and_at_run_time(
+        context, make, section, specs, good):
     config = cob3(section)
     node = make(context=context, overrides=config)
     settings = node.settings

@@ -178,8 +178,8 @@ def test_controller_restarts_while_the_base_rolls_from_the_measured_state(rig, c
 
 # ------------------------------------------------------------- lost and late messages
 @pytest.mark.parametrize('drop, extra', [(0.3, 0.0), (0.1, 0.05), (0.0, 0.12)])
-def test_lost_and_late_messages_keep_the_limits_and_slip_is_reported_honestly(rig, drop,
-                                                                             extra):
+def test_lost_and_late_messages_keep_the_limits_and_slip_is_reported_honestly(
+        rig, drop, extra):
     r = rig(WATCH, fake={'drop_probability': drop, 'drop_seed': 11, 'extra_delay': extra})
     truth = {}                                          # time -> the plant's real state
 

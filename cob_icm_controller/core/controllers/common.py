@@ -28,7 +28,7 @@ class ControllerConfig:
 
 
 def limit_targets(model: BaseModel, targets) -> np.ndarray:
-    """Scale targets (..., 3) of (rho, phi, theta) to the drive limits along their own (phi, theta).
+    """Scale targets (..., 3) of (rho, phi, theta) down to the drive limits, direction kept.
 
     rho is clipped to [0, rho_max(phi, theta)]; the direction is never distorted.
     """
