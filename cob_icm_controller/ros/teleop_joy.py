@@ -40,15 +40,11 @@ class JoyTeleopNode(Node):
         super().__init__(node_name, context=context, namespace=namespace,
                          parameter_overrides=parameter_list(overrides),
                          **node_options)
-        v = declare(self, TELEOP_JOY)
-        self.axes = [int(v[f'axis_{a}']) for a in AXES]
-        self.scale = [float(v[f'scale_{a}']) for a in AXES]
-        self.scale_turbo = [float(v[f'scale_{a.split(".")[0]}_turbo.{a.split(".")[1]}'])
-                            for a in AXES]
-        self.enable_button = int(v['enable_button'])
-        self.turbo_button = int(v['enable_turbo_button'])
-        self.require_enable = bool(v['require_enable_button'])
-        self.deadzone = float(v['deadzone'])
+        self._values = declare(self, TELEOP_JOY)
+        self._apply(self._values)
+        # runtime changes (ros2 param set): the descriptors' ranges are checked by rclpy,
+        # then all of the change is applied at once
+        self.add_on_set_parameters_callback(self._on_set)
         self.refused = 0
         self.received = 0
         self.last_refusal = ''
@@ -58,6 +54,32 @@ class JoyTeleopNode(Node):
         self._sub = self.create_subscription(Joy, 'joy', self._on_joy, QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+
+    def _apply(self, v: dict) -> None:
+        """Take the parameter values into use."""
+        self.axes = [int(v[f'axis_{a}']) for a in AXES]
+        self.scale = [float(v[f'scale_{a}']) for a in AXES]
+        self.scale_turbo = [float(v[f'scale_{a.split(".")[0]}_turbo.{a.split(".")[1]}'])
+                            for a in AXES]
+        self.enable_button = int(v['enable_button'])
+        self.turbo_button = int(v['enable_turbo_button'])
+        self.require_enable = bool(v['require_enable_button'])
+        self.deadzone = float(v['deadzone'])
+
+    def _on_set(self, params):
+        """Apply a validated runtime change as a whole."""
+        from rcl_interfaces.msg import SetParametersResult
+        values = dict(self._values)
+        for p in params:
+            if p.name in values:
+                values[p.name] = p.value
+        try:
+            self._apply(values)
+        except (TypeError, ValueError) as exc:
+            self._apply(self._values)
+            return SetParametersResult(successful=False, reason=str(exc))
+        self._values = values
+        return SetParametersResult(successful=True)
 
     def publish_diagnostics(self) -> None:
         """Publish the Joy counts; WARN when messages were refused since the last report."""

@@ -141,3 +141,20 @@ def test_scenario_player_refuses_an_unknown_scenario_with_the_choices(context):
     from cob_icm_controller.ros.params import ParameterError
     with pytest.raises(ParameterError, match=r"scenario = 'nope': choose from .*fig8"):
         ScenarioPlayerNode(context=context, overrides={'scenario': 'nope'})
+
+
+def test_joy_applies_a_runtime_change_and_refuses_an_out_of_range_one(context, executor):
+    from rclpy.parameter import Parameter
+    node = JoyTeleopNode(context=context)
+    tap = Tap(context, {'cmd_vel/joy': Twist}, use_sim_time=False)
+    executor.add_node(node)
+    executor.add_node(tap)
+    wait_for(executor, lambda: node.publisher.get_subscription_count() > 0)
+    result = node.set_parameters([Parameter('scale_linear.x', value=0.2)])
+    assert result[0].successful
+    bad = node.set_parameters([Parameter('deadzone', value=5.0)])     # range [0, 1]
+    assert not bad[0].successful
+    assert node.deadzone == 0.05
+    tap.publish('joy', joy([0.0, 1.0, 0.0, 0.0], [0, 0, 0, 0, 1, 0, 0, 0]))
+    wait_for(executor, lambda: len(tap.got['cmd_vel/joy']) >= 1, what='a Twist')
+    assert values(tap.got['cmd_vel/joy'][-1]) == pytest.approx((0.2, 0.0, 0.0))
