@@ -52,7 +52,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
 from ..core.config import base_config, controller_config
-from ..core.controllers import Controller, ControllerConfig, make_controller
+from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
@@ -118,12 +118,23 @@ def build_settings(values: dict) -> ControllerSettings:
 
 
 def transfer_state(old: Controller, new: Controller) -> None:
-    """Carry the controlled ICM and the last set points over to a rebuilt controller core."""
-    new.phi, new.theta = old.phi, old.theta
-    new.phi_dot, new.theta_dot = old.phi_dot, old.theta_dot
-    new.rho_control.rho = old.rho_control.rho
-    new.rho_control.rho_dot = old.rho_control.rho_dot
-    new.last = old.last
+    """Carry the motion over to a rebuilt controller core: no step in any set point.
+
+    A core of the same kind and ICM scale takes the controlled ICM and the last set points
+    as they are (a gain changed); any other (another controller, another d_max, the sphere
+    controller with its own plan) starts from the wheel states the last command leads to,
+    as it would from measured ones.
+    """
+    if type(old) is type(new) and old.model.d_max == new.model.d_max \
+            and not isinstance(old, SphereController):
+        new.phi, new.theta = old.phi, old.theta
+        new.phi_dot, new.theta_dot = old.phi_dot, old.theta_dot
+        new.rho_control.rho = old.rho_control.rho
+        new.rho_control.rho_dot = old.rho_control.rho_dot
+        new.aligning, new._align_goal = old.aligning, old._align_goal
+        new.last = old.last
+    else:
+        new.reset(old.planned_state())
 
 
 # ------------------------------------------------------------------ inputs

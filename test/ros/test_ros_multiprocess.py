@@ -107,7 +107,8 @@ def test_controller_and_fake_base_processes_follow_twist_from_a_third(local, pro
 
     tap.destroy_timer(drive)
     n = len(tap.got['wheel_commands'])
-    assert stop(controller, executor) == 0                  # Ctrl-C: rest, then exit
+    status = stop(controller, executor)                     # Ctrl-C: rest, then exit
+    assert status == 0, output(controller)
     last = tap.got['wheel_commands'][n:][-1].points[0]
     assert list(last.velocities) == [0.0] * 8
     assert stop(fake, executor) == 0

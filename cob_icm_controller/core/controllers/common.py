@@ -161,6 +161,12 @@ class Controller:
         """Compute one cycle's wheel set points for target (rho, phi, theta)."""
         raise NotImplementedError
 
+    def planned_state(self) -> WheelState:
+        """Return the wheel states the last command leads to (where a successor starts)."""
+        last = self.last
+        return WheelState(last.steer_angle.copy(), last.steer_rate.copy(),
+                          last.drive_angle.copy(), last.drive_rate.copy())
+
     def _align_command(self) -> WheelCommand:
         """One start-up alignment cycle (see :func:`align_step`); rho is held at zero."""
         last = self.last

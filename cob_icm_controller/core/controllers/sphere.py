@@ -149,6 +149,11 @@ class SphereController(Controller):
         self.last = WheelCommand(self.psi.copy(), self.w_s.copy(), np.zeros(model.n),
                                  self.drive_angle.copy(), self.w_d.copy(), np.zeros(model.n))
 
+    def planned_state(self) -> WheelState:
+        """Return the wheel states at the end of the segment last commanded."""
+        return WheelState(self.psi.copy(), self.w_s.copy(), self.drive_angle.copy(),
+                          self.w_d.copy())
+
     # --------------------------------------------------------------- geometry
     def _wheel_terms(self, n):
         """Return (ux, uy, Q, W) at n.
