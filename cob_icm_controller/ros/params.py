@@ -231,8 +231,9 @@ TELEOP_KEYBOARD = (
     Spec('speed_step', 1.1, 'factor of one speed step (q/z, w/x, e/c)', '', 1.0, 10.0),
     Spec('max_speed', 1.0, 'linear speed cap', 'm/s', 0.0, 10.0),
     Spec('max_turn', 2.5, 'turn rate cap', 'rad/s', 0.0, 20.0),
-    Spec('repeat_rate', 10.0, 'the current command is republished at this rate (the '
-         'controller drops a source after its command_timeout)', 'Hz', 0.1, 1000.0),
+    Spec('repeat_rate', 10.0, 'a moving command is republished at this rate (the '
+         'controller drops a source after its command_timeout); stopped, one zero Twist '
+         'and then silence', 'Hz', 0.1, 1000.0),
     Spec('key_timeout', 0.0, 'stop when no key came for this long, 0 = keep the motion until '
          'a stop key', 's', 0.0, 60.0),
 )

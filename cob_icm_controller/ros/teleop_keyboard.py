@@ -102,22 +102,33 @@ class KeyboardTeleopNode(Node):
         self.key_timeout = float(v['key_timeout'])
         self._echo = echo or (lambda line: None)
         self._last_key = time.monotonic()
+        self._was_moving = False
         self.publisher = self.create_publisher(Twist, TOPIC, QOS)
         self.timer = self.create_timer(1.0 / float(v['repeat_rate']), self.publish)
 
     def handle_key(self, key: str) -> None:
-        """Apply a key press and publish the new command at once."""
+        """Apply a key press and publish the new command at once (a stop key included)."""
         self._last_key = time.monotonic()
         line = self.keys.press(key)
         if line:
             self._echo(line)
+        self._was_moving = True          # a key always gets its Twist out, a stop too
         self.publish()
 
     def publish(self) -> None:
-        """Publish the current command (zero after key_timeout without a key)."""
+        """Publish the current command while it moves the base; one zero Twist on stop.
+
+        After ``key_timeout`` without a key the command stops.  A stopped keyboard goes
+        quiet after its one zero Twist: it publishes on the controller's highest-priority
+        source, and repeating zeros there would shut out navigation and arm control.
+        """
         if self.key_timeout > 0.0 and time.monotonic() - self._last_key > self.key_timeout:
             self.keys.stop()
-        self.publisher.publish(convert.twist_msg(self.keys.twist()))
+        twist = self.keys.twist()
+        moving = any(v != 0.0 for v in twist)
+        if moving or self._was_moving:
+            self.publisher.publish(convert.twist_msg(twist))
+        self._was_moving = moving
 
     def close(self) -> None:
         """Publish a zero Twist: the base must stop when its driver goes away."""

@@ -158,3 +158,28 @@ def test_joy_applies_a_runtime_change_and_refuses_an_out_of_range_one(context, e
     tap.publish('joy', joy([0.0, 1.0, 0.0, 0.0], [0, 0, 0, 0, 1, 0, 0, 0]))
     wait_for(executor, lambda: len(tap.got['cmd_vel/joy']) >= 1, what='a Twist')
     assert values(tap.got['cmd_vel/joy'][-1]) == pytest.approx((0.2, 0.0, 0.0))
+
+
+def test_stopped_keyboard_goes_quiet_so_other_sources_can_drive(context, executor):
+    """One zero Twist on stop, then nothing: cmd_vel/joy outranks navigation and the arm."""
+    import time
+    node = KeyboardTeleopNode(context=context, overrides={'repeat_rate': 50.0})
+    tap = Tap(context, {'cmd_vel/joy': Twist}, use_sim_time=False)
+    executor.add_node(node)
+    executor.add_node(tap)
+    wait_for(executor, lambda: node.publisher.get_subscription_count() > 0)
+    got = tap.got['cmd_vel/joy']
+    deadline = time.monotonic() + 0.3                  # idle from the start: nothing
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+    assert got == []
+    node.handle_key('i')
+    wait_for(executor, lambda: len(got) >= 3, what='repeats while moving')
+    node.handle_key('k')
+    wait_for(executor, lambda: values(got[-1]) == (0.0, 0.0, 0.0), what='the zero Twist')
+    n = len(got)
+    deadline = time.monotonic() + 0.3                  # 15 repeat periods
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+    assert len(got) <= n + 1                           # at most the stop's own repeat
+    assert all(values(m) == (0.0, 0.0, 0.0) for m in got[n - 1:])
