@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import os
+import re
 import signal
 import sys
 from typing import Callable, Iterable, Sequence
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -77,6 +79,12 @@ def run_main(prog: str, args: Sequence[str] | None,
                 nodes.append(node)
         except StartupError as exc:
             print(f'{prog}: error: {exc}', file=sys.stderr)
+            return 1
+        except ParameterException as exc:   # rclpy's own, e.g. use_sim_time:=1 (not a bool)
+            text = one_line(exc)
+            named = re.search(r"parameter '([^']+)'", text)
+            prefix = f'parameter {named.group(1)}: ' if named else ''
+            print(f'{prog}: error: {prefix}{text}', file=sys.stderr)
             return 1
         executor = SingleThreadedExecutor(context=context)
         for node in nodes:

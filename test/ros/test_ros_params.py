@@ -112,6 +112,8 @@ def _run(exe: str, *ros_args: str) -> subprocess.CompletedProcess:
      'max_steer_rate', '(0.0, 10000.0]'),
     ('fake_base', ['-p', 'delay:=-0.01'], 'delay', '[0.0, 10.0]'),
     ('scenario_player', ['-p', 'scenario:=nope'], 'scenario', 'fig8'),
+    ('icm_controller', ['-p', 'use_sim_time:=1'], 'use_sim_time', 'BOOL'),   # rclpy's own
+    ('teleop_joy', ['-p', 'use_sim_time:=1'], 'use_sim_time', 'BOOL'),
 ])
 def test_executable_refuses_bad_parameter_with_one_stderr_line(exe, ros_args, name, accepted):
     proc = _run(exe, *ros_args)
