@@ -69,6 +69,24 @@ class WheelModulePlant:
         self.clipped_steps = 0
         self.steps = 0
 
+    def with_config(self, base: BaseConfig, config: PlantConfig) -> 'WheelModulePlant':
+        """Return a plant with new limits and settings that carries on this one's motion.
+
+        The wheel states, the time, the command in force and those still in flight are kept
+        (a command in flight keeps the time it was due at), so the wheels go on as they were
+        commanded instead of braking until the next command.
+        """
+        if base.n_wheels != self.n:
+            raise ValueError('a plant cannot change its number of wheels')
+        new = WheelModulePlant(base, config, self.state)
+        new.time = self.time
+        new._pending = deque(self._pending)
+        new._active = self._active
+        new._active_since = self._active_since
+        new._last_command_time = self._last_command_time
+        new.clipped_steps, new.steps = self.clipped_steps, self.steps
+        return new
+
     @property
     def state(self) -> WheelState:
         """Return a copy of the current wheel states."""

@@ -302,10 +302,7 @@ class FakeBaseNode(Node):
     def _apply_settings(self, settings: FakeBaseSettings) -> None:
         """Take new limits, delay, gains and timeout; the wheels keep their motion."""
         if (settings.base, settings.plant) != (self.settings.base, self.settings.plant):
-            state = self.plant.state
-            plant = WheelModulePlant(settings.base, settings.plant, state)
-            plant.time = self.plant.time
-            self.plant = plant
+            self.plant = self.plant.with_config(settings.base, settings.plant)
             self.model = BaseModel(settings.base)
         # else only fault injection changed: the plant keeps its pending commands
         self._late = self._late_buffer(settings, self._late)

@@ -84,3 +84,17 @@ def test_steering_tracks_commanded_angle():
         plant.command(_cmd(np.full(4, 0.5), np.zeros(4), np.zeros(4)))
         state = plant.advance(0.05)
     assert_allclose(state.steer_angle, 0.5, atol=1e-3)
+
+
+def test_new_limits_carry_the_motion_and_the_commands_in_flight():
+    plant = WheelModulePlant(BASE, PlantConfig(delay=0.01))
+    z = np.zeros(4)
+    for _ in range(20):
+        plant.command(WheelCommand(z, z, z, z, np.full(4, 5.0), z))
+        plant.advance(0.05)
+    plant.command(WheelCommand(z, z, z, z, np.full(4, 5.0), z))   # in flight
+    from dataclasses import replace
+    changed = plant.with_config(replace(BASE, max_drive_accel=19.0), PlantConfig(delay=0.01))
+    state = changed.advance(0.05)
+    assert_allclose(state.drive_rate, 5.0)          # kept its speed: no braking gap
+    assert changed.time == pytest.approx(plant.time + 0.05)
