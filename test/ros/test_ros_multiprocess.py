@@ -129,10 +129,14 @@ def test_keyboard_teleop_on_a_terminal_publishes_keys_and_zero_on_exit(local, pr
             if select.select([master], [], [], 0.1)[0]:
                 seen += os.read(master, 4096)
         got = tap.got['cmd_vel/joy']
-        wait_for(executor, lambda: got, timeout=20.0, what='the first Twist')
+        # an idle keyboard is silent: wait until it is discovered, then drive (a moving
+        # command is repeated, so it arrives even if the first message beat discovery)
+        wait_for(executor, lambda: tap.count_publishers('cmd_vel/joy') > 0, timeout=20.0,
+                 what='the keyboard on the graph')
+        assert got == []
         os.write(master, b'i')
-        wait_for(executor, lambda: (got[-1].linear.x, got[-1].angular.z) == (0.3, 0.0),
-                 what='forward Twist')
+        wait_for(executor, lambda: bool(got) and (got[-1].linear.x, got[-1].angular.z)
+                 == (0.3, 0.0), what='forward Twist')
         assert stop(teleop, executor) == 0
         assert (got[-1].linear.x, got[-1].linear.y, got[-1].angular.z) == (0.0, 0.0, 0.0)
         assert 'Traceback' not in output(teleop)
