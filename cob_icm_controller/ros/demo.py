@@ -110,7 +110,7 @@ class RecorderNode(Node):
             handler = self._handler(name, msg_type)
             self._subs.append(self.create_subscription(msg_type, name, handler, qos, raw=True))
 
-    def _handler(self, name: str, msg_type) -> Callable[[bytes], None]:
+    def _handler(self, name: str, msg_type) -> Callable[[bytes, dict], None]:
         keep = {
             '/wheel_commands': self._keep_command, '/joint_states': self._keep_joint_state,
             '/icm_target': lambda m: self._keep_vector(self.data.target, m),
@@ -118,11 +118,15 @@ class RecorderNode(Node):
         }.get(name)
         is_command = name == self.command_topic
 
-        def on_message(data: bytes) -> None:
+        def on_message(data: bytes, info: dict) -> None:
             log_ns = self.get_clock().now().nanoseconds
             self.data.counts[name] += 1
             if self.bag is not None:
-                self.bag.write(name, data, log_ns)
+                # publish time: the middleware's source timestamp (system time, as rosbag2)
+                source_ns = info.get('source_timestamp') if isinstance(info, dict) else None
+                self.bag.write(name, data, log_ns,
+                               source_ns if isinstance(source_ns, int) and source_ns > 0
+                               else log_ns)
             if is_command:
                 self.data.command_log_ns.append(log_ns)
             if keep is not None:

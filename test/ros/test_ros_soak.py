@@ -53,4 +53,9 @@ def test_random_soak_through_both_nodes(tmp_path):
                     for conn, _, raw in reader.messages()
                     if conn.topic == '/wheel_commands']
     assert len(commands) == counts['/wheel_commands']
+    # log times are simulated time, publish times the middleware's source timestamps
+    from cob_icm_controller.bag.reader import BagReader
+    times = [(log, pub) for _, _, log, pub, _ in BagReader(result.bag).messages(
+        ['/wheel_commands'])]
+    assert times[-1][0] < 10**12 < 10**18 < times[-1][1]
     assert all(len(c.points[0].velocities) == 8 for c in commands)
