@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 import math
+import time
 from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -431,10 +432,34 @@ class IcmControllerNode(Node):
                               self.get_clock().now().nanoseconds)
         return True
 
-    def close(self) -> None:
-        """Command rest before the node goes, and wait briefly until it is delivered."""
+    def close(self, ramp_limit: float = 2.0) -> None:
+        """Bring the base to rest within its limits before the node goes.
+
+        The core's own ramp-down (target rho 0, steering angles kept: what a command
+        timeout does) runs at ``rate_hz`` on the wall clock, each cycle published, for at
+        most ``ramp_limit`` s; then rest is commanded and its delivery awaited briefly.  A
+        rest command from full speed would have every wheel brake at its own limit, and
+        the wheels would disagree (0.09 m/s of slip against 0.006 for the ramp).
+        """
+        if not self.started or self.last_command is None:
+            return
+        period = 1.0 / self.settings.rate_hz
+        target = np.array([0.0, self.target[1], self.target[2]])
+        stamp = self.get_clock().now().nanoseconds
+        deadline = time.monotonic() + ramp_limit
+        while time.monotonic() < deadline and not self._commanded_rest():
+            cmd = self.controller.step(target, self.feedback.state())
+            stamp += int(round(period * 1e9))
+            self._publish_command(cmd, stamp)
+            time.sleep(period)
         if self.publish_rest():
             self.wheel_commands_pub.wait_for_all_acked(Duration(seconds=0.5))
+
+    def _commanded_rest(self) -> bool:
+        """Return whether the last command has every wheel at rest (within 1e-6 rad/s)."""
+        last = self.last_command
+        return bool(np.all(np.abs(last.steer_rate) < 1e-6)
+                    and np.all(np.abs(last.drive_rate) < 1e-6))
 
 
 def main(args=None) -> int:

@@ -270,15 +270,33 @@ def test_stale_joint_states_are_reported_in_diagnostics(rig):
             assert level == DiagnosticStatus.OK, (t, message)
 
 
-def test_close_commands_rest_holding_the_steering_angles(rig):
+def test_close_ramps_the_base_to_rest_within_limits(rig):
     r = rig(WATCH)
     r.run_for(1.0, each_step=every_cycle(r.tap, {'cmd_vel': (0.3, 0.1, 0.2)}))
     r.flush()
+    n = len(r.tap.got['wheel_commands'])
     moving = r.tap.got['wheel_commands'][-1].points[0]
     assert np.max(np.abs(moving.velocities[4:])) > 1.0
-    r.ctrl.close()
+    # close() publishes its ramp at rate_hz on the wall clock; the tap takes it meanwhile
+    import threading
+    closing = threading.Thread(target=r.ctrl.close)
+    closing.start()
+    deadline = time.monotonic() + 10.0
+    while closing.is_alive():
+        assert time.monotonic() < deadline, 'close() did not return'
+        r.tap_executor.spin_once(timeout_sec=0.01)
+    closing.join()
     r.flush()
-    rest = r.tap.got['wheel_commands'][-1].points[0]
+    points = [m.points[0] for m in r.tap.got['wheel_commands'][n - 1:]]
+    rest = points[-1]
     assert list(rest.velocities) == [0.0] * 8
     assert list(rest.accelerations) == [0.0] * 8
-    np.testing.assert_allclose(rest.positions, moving.positions)
+    assert len(points) > 3                              # a ramp, not a single step
+    vel = np.array([p.velocities for p in points])
+    steps = np.abs(np.diff(vel, axis=0))
+    assert steps[:, 4:].max() <= BASE.max_drive_accel * 0.05 * (1 + 1e-6)
+    assert steps[:, :4].max() <= BASE.max_steer_accel * 0.05 * (1 + 1e-6)
+    # the steering finishes its turn smoothly: angles move by what the rates say
+    pos = np.array([p.positions for p in points])[:, :4]
+    rate = np.maximum(np.abs(vel[:-1, :4]), np.abs(vel[1:, :4]))
+    assert np.all(np.abs(np.diff(pos, axis=0)) <= rate * 0.05 * 1.05 + 1e-6)
