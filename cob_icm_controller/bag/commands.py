@@ -11,7 +11,6 @@ line.  Input bags are only ever read.
 from __future__ import annotations
 
 import argparse
-import math
 import os
 import signal
 import sys
@@ -19,6 +18,8 @@ import threading
 import time
 from pathlib import Path
 from typing import Any, Callable
+
+from ..cli import _non_negative, _positive
 
 __all__ = ['add_parsers', 'cmd_info', 'cmd_plot', 'cmd_record', 'cmd_replay', 'format_info',
            'main']
@@ -48,28 +49,6 @@ def _user_errors(func: Callable[[Any], int]) -> Callable[[Any], int]:
     run.__name__ = func.__name__
     run.__doc__ = func.__doc__
     return run
-
-
-def _positive(text: str) -> float:
-    """Return a positive finite float for argparse."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not (math.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
-    return value
-
-
-def _non_negative(text: str) -> float:
-    """Return a finite float >= 0 for argparse."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text!r}')
-    return value
 
 
 def _remap(text: str) -> tuple[str, str]:
