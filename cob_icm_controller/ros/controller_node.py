@@ -439,10 +439,14 @@ class IcmControllerNode(Node):
         timeout does) runs at ``rate_hz`` on the wall clock, each cycle published, for at
         most ``ramp_limit`` s; then rest is commanded and its delivery awaited briefly.  A
         rest command from full speed would have every wheel brake at its own limit, and
-        the wheels would disagree (0.09 m/s of slip against 0.006 for the ramp).
+        the wheels would disagree (0.09 m/s of slip against 0.006 for the ramp).  On
+        simulated time there is no ramp: when the run that drives the clock has ended,
+        time stands still, and the rest command is all that is sent.
         """
         if not self.started or self.last_command is None:
             return
+        if self.get_parameter('use_sim_time').value:
+            ramp_limit = 0.0
         period = 1.0 / self.settings.rate_hz
         target = np.array([0.0, self.target[1], self.target[2]])
         stamp = self.get_clock().now().nanoseconds

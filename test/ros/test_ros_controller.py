@@ -277,7 +277,9 @@ def test_close_ramps_the_base_to_rest_within_limits(rig):
     n = len(r.tap.got['wheel_commands'])
     moving = r.tap.got['wheel_commands'][-1].points[0]
     assert np.max(np.abs(moving.velocities[4:])) > 1.0
-    # close() publishes its ramp at rate_hz on the wall clock; the tap takes it meanwhile
+    # on the system clock (a real base) close() ramps at rate_hz on the wall clock; the tap
+    # takes the ramp meanwhile (on simulated time only the rest command goes out)
+    assert r.ctrl.set_parameters([Parameter('use_sim_time', value=False)])[0].successful
     import threading
     closing = threading.Thread(target=r.ctrl.close)
     closing.start()
