@@ -39,7 +39,7 @@ def _user_errors(func: Callable[[Any], int]) -> Callable[[Any], int]:
         from .schema import BagError
         try:
             return func(args)
-        except CliError:
+        except (CliError, BrokenPipeError):   # a closed pipe ends quietly, as in cob-icm
             raise
         except (BagError, ConfigError) as err:
             raise _cli_error(str(err)) from None
