@@ -39,9 +39,20 @@ def parameter_list(overrides: dict | None) -> list[Parameter] | None:
     return [Parameter(name, value=value) for name, value in overrides.items()]
 
 
-def _interrupt(signum, frame) -> None:
-    """Turn SIGTERM into KeyboardInterrupt so that main()'s finally still runs."""
-    raise KeyboardInterrupt
+class _Stop:
+    """Ctrl-C and SIGTERM as a flag the spin loop checks.
+
+    Raising KeyboardInterrupt from the handler (Python's default for SIGINT) can land
+    inside rclpy's C++ message take, where pybind11 turns it into a RuntimeError and the
+    node dies with a traceback instead of shutting down; a flag is looked at between two
+    spins (at most 0.1 s later).
+    """
+
+    def __init__(self) -> None:
+        self.requested = False
+
+    def __call__(self, signum, frame) -> None:
+        self.requested = True
 
 
 def run_main(prog: str, args: Sequence[str] | None,
@@ -71,7 +82,8 @@ def run_main(prog: str, args: Sequence[str] | None,
         return 2
     nodes: list[Node] = []
     executor = None
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    stop = _Stop()
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     status = 0
     try:
         try:
@@ -90,14 +102,15 @@ def run_main(prog: str, args: Sequence[str] | None,
         for node in nodes:
             executor.add_node(node)
         timeout = 0.1 if poll is None else 0.02
-        while context.ok() and not (done is not None and done()):
+        while context.ok() and not stop.requested and not (done is not None and done()):
             executor.spin_once(timeout_sec=timeout)
             if poll is not None:
                 poll()
     except KeyboardInterrupt:
         status = 0
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         for node in reversed(nodes):
             close = getattr(node, 'close', None)
             try:
