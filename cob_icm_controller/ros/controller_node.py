@@ -244,6 +244,7 @@ class IcmControllerNode(Node):
         self.rejected_joint_states = 0
         self.feedback_lost = False                # joint_states older than feedback_timeout
         self.feedback_losses = 0
+        self.stale_joints: list[str] = []
         self.last_cycle_ns: int | None = None
         self.last_command_stamp_ns: int | None = None
         self.last_command: WheelCommand | None = None
@@ -336,6 +337,7 @@ class IcmControllerNode(Node):
         """Note a loss of joint_states (command rest) and a return (restart from them)."""
         timeout = self.settings.feedback_timeout
         stale_joints = self.feedback.stale(now_ns, timeout)
+        self.stale_joints = stale_joints         # for this cycle's diagnostics
         stale = bool(stale_joints)
         if stale and not self.feedback_lost:
             self.feedback_lost = True
@@ -388,8 +390,7 @@ class IcmControllerNode(Node):
             'rejected_twists': str(sum(src.rejected for src in self.sources)),
             'limited_twists': str(sum(src.limited for src in self.sources)),
             'rejected_joint_states': str(self.rejected_joint_states),
-            'stale_joints': (' '.join(self.feedback.stale(now_ns, s.feedback_timeout))
-                             if self.started else ''),
+            'stale_joints': ' '.join(self.stale_joints) if self.started else '',
             'feedback_losses': str(self.feedback_losses),
             'cycles': str(self.cycles),
         }
