@@ -12,6 +12,15 @@ metrics need: the commanded rates from ``wheel_commands``, the actual wheel stat
 ``joint_states``, the tracked targets from ``icm_target`` and the controlled ICM from
 ``icm_state``.  The metrics are computed from those topics with ``core.metrics``; the
 figures (``plots.plot_run``) go to ``<out>/<run-name>/figures/``.
+
+What the recorder keeps goes, row by row, into unnamed temporary files (:class:`Spill`), not
+into the process's memory, so that a long run (the 2-hour soak) does not grow with its
+length; the rows are read back once the run has ended.  The demo also measures, and reports
+with the metrics, the run's own resident-memory growth (``rss_growth_mib``: VmRSS at the end
+of the run, before the metrics are computed, minus VmRSS after the warm-up, the first
+:data:`WARMUP_FRACTION` of the scenario and at most :data:`WARMUP_MAX_S`) and whether every
+message published on a recorded topic was recorded (``messages_published``,
+``messages_recorded``, ``count_mismatch_topics``).
 """
 
 from __future__ import annotations
@@ -20,7 +29,9 @@ from dataclasses import dataclass, field
 import datetime
 import json
 from pathlib import Path
+import struct
 import sys
+import tempfile
 import time
 from typing import Callable
 
@@ -68,22 +79,72 @@ def open_bag(path: Path):
         raise DemoError(one_line(exc)) from None
 
 
+class Spill:
+    """Fixed-layout rows appended to an unnamed temporary file: constant memory, any length.
+
+    ``fields`` are (name, count) pairs after the int64 ``stamp``: that many float64 values.
+    :meth:`rows` reads everything back as one structured array.
+    """
+
+    def __init__(self, fields: list[tuple[str, int]]) -> None:
+        """Open the file (removed by the system when closed or when the process ends)."""
+        self.dtype = np.dtype([('stamp', '<i8')] + [(n, '<f8', (c,)) for n, c in fields])
+        self._sizes = [c for _, c in fields]
+        self._file = tempfile.TemporaryFile(prefix='cob_icm_demo_')
+        self.count = 0
+        self.last_stamp: int | None = None
+
+    def append(self, stamp: int, *values) -> None:
+        """Append one row: the stamp (ns) and one float64 array per field."""
+        parts = [struct.pack('<q', stamp)]
+        for value, size in zip(values, self._sizes):
+            array = np.asarray(value, dtype='<f8')
+            if array.shape != (size,):
+                raise ValueError(f'row field of shape {array.shape}, expected ({size},)')
+            parts.append(array.tobytes())
+        self._file.write(b''.join(parts))
+        self.count += 1
+        self.last_stamp = stamp
+
+    def rows(self) -> np.ndarray:
+        """Return every row appended so far (a structured array, arrival order)."""
+        self._file.flush()
+        self._file.seek(0)
+        rows = np.fromfile(self._file, dtype=self.dtype, count=self.count)
+        self._file.seek(0, 2)
+        return rows
+
+    def close(self) -> None:
+        """Remove the file."""
+        self._file.close()
+
+
 @dataclass
 class Recorded:
-    """What the metrics need, per topic, in arrival order (stamps in ns)."""
+    """What the metrics need, per topic, in arrival order (stamps in ns), kept in spills."""
 
-    command_log_ns: list = field(default_factory=list)        # the scenario's Twist topic
-    cmd_stamp: list = field(default_factory=list)             # wheel_commands
-    cmd_steer_angle: list = field(default_factory=list)
-    cmd_steer_rate: list = field(default_factory=list)
-    cmd_drive_rate: list = field(default_factory=list)
-    js_stamp: list = field(default_factory=list)              # joint_states
-    js_steer_angle: list = field(default_factory=list)
-    js_steer_rate: list = field(default_factory=list)
-    js_drive_rate: list = field(default_factory=list)
-    target: dict = field(default_factory=dict)                # icm_target: stamp -> (3,)
-    icm: dict = field(default_factory=dict)                   # icm_state: stamp -> (3,)
+    n_steer: int
+    n_drive: int
+    first_command_log_ns: int | None = None                   # the scenario's Twist topic
+    commands: Spill = field(init=False)                       # wheel_commands
+    joint_states: Spill = field(init=False)
+    target: Spill = field(init=False)                         # icm_target
+    icm: Spill = field(init=False)                            # icm_state
     counts: dict = field(default_factory=dict)                # topic -> messages
+
+    def __post_init__(self) -> None:
+        """Open the spills."""
+        wheels = [('steer_angle', self.n_steer), ('steer_rate', self.n_steer),
+                  ('drive_rate', self.n_drive)]
+        self.commands = Spill(wheels)
+        self.joint_states = Spill(wheels)
+        self.target = Spill([('vector', 3)])
+        self.icm = Spill([('vector', 3)])
+
+    def close(self) -> None:
+        """Remove the spills' files."""
+        for spill in (self.commands, self.joint_states, self.target, self.icm):
+            spill.close()
 
 
 class RecorderNode(Node):
@@ -96,9 +157,9 @@ class RecorderNode(Node):
         super().__init__('demo_recorder', context=context, start_parameter_services=False,
                          parameter_overrides=parameter_list(overrides))
         self.bag = bag
-        self.data = Recorded()
         self.steer_joints = tuple(steer_joints)
         self.drive_joints = tuple(drive_joints)
+        self.data = Recorded(len(self.steer_joints), len(self.drive_joints))
         self.command_topic = command_topic
         qos = QoSProfile(depth=200, reliability=QOS.reliability, durability=QOS.durability,
                          history=QOS.history)
@@ -127,31 +188,25 @@ class RecorderNode(Node):
                 self.bag.write(name, data, log_ns,
                                source_ns if isinstance(source_ns, int) and source_ns > 0
                                else log_ns)
-            if is_command:
-                self.data.command_log_ns.append(log_ns)
+            if is_command and self.data.first_command_log_ns is None:
+                self.data.first_command_log_ns = log_ns
             if keep is not None:
                 keep(deserialize_message(data, msg_type))
         return on_message
 
     def _keep_command(self, msg) -> None:
         cmd = convert.wheel_command(msg, self.steer_joints, self.drive_joints)
-        d = self.data
-        d.cmd_stamp.append(convert.stamp_ns(msg.header.stamp))
-        d.cmd_steer_angle.append(cmd.steer_angle)
-        d.cmd_steer_rate.append(cmd.steer_rate)
-        d.cmd_drive_rate.append(cmd.drive_rate)
+        self.data.commands.append(convert.stamp_ns(msg.header.stamp), cmd.steer_angle,
+                                  cmd.steer_rate, cmd.drive_rate)
 
     def _keep_joint_state(self, msg) -> None:
         state = convert.wheel_state(msg, self.steer_joints, self.drive_joints)
-        d = self.data
-        d.js_stamp.append(convert.stamp_ns(msg.header.stamp))
-        d.js_steer_angle.append(state.steer_angle)
-        d.js_steer_rate.append(state.steer_rate)
-        d.js_drive_rate.append(state.drive_rate)
+        self.data.joint_states.append(convert.stamp_ns(msg.header.stamp), state.steer_angle,
+                                      state.steer_rate, state.drive_rate)
 
     @staticmethod
-    def _keep_vector(store: dict, msg) -> None:
-        store[convert.stamp_ns(msg.header.stamp)] = convert.vector3_array(msg)
+    def _keep_vector(store: Spill, msg) -> None:
+        store.append(convert.stamp_ns(msg.header.stamp), convert.vector3_array(msg))
 
 
 # ------------------------------------------------------------------------ metrics
@@ -172,14 +227,31 @@ class TopicRun:
     target_times: np.ndarray      # (M,) s, when each target began
 
 
+def _by_stamp(rows: np.ndarray, stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Return (found, vectors): per stamp, the vector of the last row with that stamp.
+
+    The last row wins, as when the rows are stored in a dict by stamp in arrival order.
+    """
+    keys = rows['stamp']
+    if keys.size == 0:
+        return np.zeros(stamps.shape, dtype=bool), np.zeros(stamps.shape + (3,))
+    order = np.argsort(keys, kind='stable')
+    last = np.searchsorted(keys[order], stamps, side='right') - 1
+    rows_at = order[np.maximum(last, 0)]
+    found = (last >= 0) & (keys[rows_at] == stamps)
+    return found, np.ascontiguousarray(rows['vector'][rows_at])
+
+
 def topic_run(data: Recorded, start_ns: int, end_ns: int, period_ns: int) -> TopicRun:
     """Pair each controller cycle in [start_ns, end_ns) with the wheel states one period later.
 
     The actual sample of a cycle is the last joint_states stamped at or before the next
     cycle, what the controller's next cycle would see.
     """
-    stamps = np.asarray(data.cmd_stamp, dtype=np.int64)
-    js_all = np.asarray(data.js_stamp, dtype=np.int64)
+    commands = data.commands.rows()
+    joints = data.joint_states.rows()
+    stamps = np.ascontiguousarray(commands['stamp'])
+    js_all = np.ascontiguousarray(joints['stamp'])
     if stamps.size == 0 or js_all.size == 0:
         raise DemoError('no wheel_commands or joint_states were recorded (did the nodes connect?)')
     order = np.argsort(js_all, kind='stable')
@@ -187,22 +259,24 @@ def topic_run(data: Recorded, start_ns: int, end_ns: int, period_ns: int) -> Top
     pick = np.searchsorted(js, stamps + period_ns, side='right') - 1
     valid = (stamps >= start_ns) & (stamps < end_ns) & (pick >= 0)
     valid &= js[np.maximum(pick, 0)] > stamps
-    valid &= np.array([s in data.target and s in data.icm for s in stamps.tolist()])
+    has_target, targets = _by_stamp(data.target.rows(), stamps)
+    has_icm, icms = _by_stamp(data.icm.rows(), stamps)
+    valid &= has_target & has_icm
     k = np.flatnonzero(valid)
     if k.size == 0:
         raise DemoError('no complete control cycle was recorded (did the nodes connect?)')
     pick = order[pick[k]]
-    target = np.array([data.target[s] for s in stamps[k].tolist()])
+    target = targets[k]
     change = np.concatenate([[True], np.any(np.diff(target, axis=0) != 0.0, axis=1)])
     t = (stamps[k] - start_ns) * 1e-9
     return TopicRun(
         t=t, t_actual=(js_all[pick] - start_ns) * 1e-9,
-        target=target, icm=np.array([data.icm[s] for s in stamps[k].tolist()]),
-        steer_rate_cmd=np.asarray(data.cmd_steer_rate)[k],
-        drive_rate_cmd=np.asarray(data.cmd_drive_rate)[k],
-        steer_angle=np.asarray(data.js_steer_angle)[pick],
-        steer_rate=np.asarray(data.js_steer_rate)[pick],
-        drive_rate=np.asarray(data.js_drive_rate)[pick],
+        target=target, icm=icms[k],
+        steer_rate_cmd=np.ascontiguousarray(commands['steer_rate'][k]),
+        drive_rate_cmd=np.ascontiguousarray(commands['drive_rate'][k]),
+        steer_angle=np.ascontiguousarray(joints['steer_angle'][pick]),
+        steer_rate=np.ascontiguousarray(joints['steer_rate'][pick]),
+        drive_rate=np.ascontiguousarray(joints['drive_rate'][pick]),
         target_index=np.cumsum(change) - 1, target_times=t[change])
 
 
@@ -218,13 +292,93 @@ def run_metrics(model: BaseModel, run: TopicRun) -> dict:
 # ---------------------------------------------------------------------------- run
 @dataclass
 class DemoResult:
-    """A finished demo: metrics, the arrays they came from, where bag and figures went."""
+    """A finished demo: metrics, the arrays they came from, where bag and figures went.
+
+    ``published`` and ``recorded`` are the messages per recorded topic that the run's nodes
+    published (from the moment the nodes were made) and that the recorder received.
+    """
 
     metrics: dict
     run: TopicRun
     bag: Path | None
     figures: list
     messages: int
+    published: dict = field(default_factory=dict)
+    recorded: dict = field(default_factory=dict)
+
+
+#: the resident-memory baseline is taken after this fraction of the scenario ...
+WARMUP_FRACTION = 0.1
+#: ... and at most this far into it (s of scenario time)
+WARMUP_MAX_S = 60.0
+
+
+def rss_mib() -> float | None:
+    """Return this process's resident memory (VmRSS, MiB), None where /proc is not there."""
+    try:
+        with open('/proc/self/status', 'rb') as f:
+            for line in f:
+                if line.startswith(b'VmRSS:'):
+                    return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+class RssMonitor:
+    """Samples VmRSS once per second of scenario time; the baseline after the warm-up."""
+
+    def __init__(self, duration: float) -> None:
+        """Take the baseline at min(WARMUP_FRACTION * duration, WARMUP_MAX_S)."""
+        self.warmup_s = min(WARMUP_FRACTION * duration, WARMUP_MAX_S)
+        self.baseline: float | None = None
+        self.last: float | None = None
+        self.peak: float | None = None
+        self.samples = 0
+        self._next = self.warmup_s
+
+    def sample(self, scenario_s: float, force: bool = False) -> None:
+        """Read VmRSS when due (every second of scenario time after the warm-up)."""
+        if not force and scenario_s < self._next:
+            return
+        self._next = max(self._next, scenario_s) + 1.0
+        value = rss_mib()
+        if value is None:
+            return
+        self.last = value
+        self.samples += 1
+        if self.baseline is None:
+            self.baseline = value
+        self.peak = value if self.peak is None else max(self.peak, value)
+
+    def metrics(self) -> dict:
+        """Return rss_baseline_mib, rss_end_mib, rss_growth_mib and rss_peak_growth_mib."""
+        if self.baseline is None:
+            return {'rss_baseline_mib': None, 'rss_end_mib': None, 'rss_growth_mib': None,
+                    'rss_peak_growth_mib': None}
+        return {'rss_baseline_mib': self.baseline, 'rss_end_mib': self.last,
+                'rss_growth_mib': self.last - self.baseline,
+                'rss_peak_growth_mib': self.peak - self.baseline}
+
+
+def count_publications(nodes, topics) -> dict:
+    """Count, per topic in ``topics``, the messages the nodes' publishers publish from now on.
+
+    Each such publisher's ``publish`` is wrapped (on the instance); publishers of one topic
+    in several nodes add up.
+    """
+    counts = {name: 0 for name in topics}
+    for node in nodes:
+        for pub in node.publishers:
+            name = pub.topic_name
+            if name not in counts:
+                continue
+
+            def publish(msg, _publish=pub.publish, _name=name):
+                _publish(msg)
+                counts[_name] += 1
+            pub.publish = publish
+    return counts
 
 
 def run_name(scenario: str, out: Path) -> str:
@@ -237,20 +391,28 @@ def run_name(scenario: str, out: Path) -> str:
     return name
 
 
-def _progress_printer(label: str, total: float, enabled: bool):
+def _progress_printer(label: str, total: float, enabled: bool,
+                      extra: Callable[[], str] | None = None):
+    """Return (report(scenario_s), finish()): the progress line on stderr.
+
+    On a terminal one line rewritten in place every second, in a log a line every 10 s.
+    """
     wall0 = time.perf_counter()
+    tty = sys.stderr.isatty()
     state = {'next': wall0 + 2.0, 'printed': False}
 
     def report(sim_s: float) -> None:
         now = time.perf_counter()
         if enabled and now >= state['next']:
-            print(f'\r{label}: {sim_s:7.1f} of {total:.0f} s ({100.0 * sim_s / total:4.1f} %), '
-                  f'{now - wall0:5.1f} s wall', end='', file=sys.stderr, flush=True)
-            state['next'] = now + 1.0
+            line = (f'{label}: {sim_s:7.1f} of {total:.0f} s ({100.0 * sim_s / total:4.1f} %), '
+                    f'{now - wall0:5.1f} s wall{extra() if extra is not None else ""}')
+            print('\r' + line if tty else line, end='' if tty else '\n', file=sys.stderr,
+                  flush=True)
+            state['next'] = now + (1.0 if tty else 10.0)
             state['printed'] = True
 
     def finish() -> None:
-        if state['printed']:
+        if state['printed'] and tty:
             print(file=sys.stderr)
     return report, finish
 
@@ -276,6 +438,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     nodes: list[Node] = []
     executors: list[SingleThreadedExecutor] = []
     bag = None
+    recorder = None
     try:
         try:
             fake = FakeBaseNode(context=context, external_stepping=fast,
@@ -303,6 +466,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             fake.odom_pub, fake.slip_pub)]
         if fake.clock_pub is not None:
             topics.append((fake.clock_pub.topic_name, fake.clock_pub.msg_type))
+        published = count_publications(nodes, [name for name, _ in topics])
         base = ctrl.settings.base
         recorder = RecorderNode(topics, command_topic=player.publisher.topic_name,
                                 steer_joints=base.steer_joints, drive_joints=base.drive_joints,
@@ -331,29 +495,38 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
 
         period_ns = int(round(1e9 / ctrl.settings.rate_hz))
         label = f'demo {scene.name}'
-        report, finish = _progress_printer(label, scene.duration, progress)
+        rss = RssMonitor(scene.duration)
+
+        def rss_text() -> str:
+            return '' if rss.last is None else f', rss {rss.last:.1f} MiB'
+        report, finish = _progress_printer(label, scene.duration, progress, rss_text)
+
+        def tick(scenario_s: float) -> None:
+            rss.sample(scenario_s)
+            report(scenario_s)
         wall0 = time.perf_counter()
         if fast:
             driver = LockstepDriver(fake, [(source_ex, player.settled),
                                            (main_ex, controller_settled(ctrl, fake))],
                                     reaction_timeout=reaction_timeout, drain=[record_ex])
             driver.run_until(lambda t: player.finished,
-                             progress=lambda t: report(player.scenario_time(t)))
+                             progress=lambda t: tick(player.scenario_time(t)))
         else:
             while not player.finished:
                 main_ex.spin_once(timeout_sec=0.05)
-                report(player.scenario_time(ctrl.get_clock().now().nanoseconds))
+                tick(player.scenario_time(ctrl.get_clock().now().nanoseconds))
             # the wheel states after the last cycle
             last = ctrl.last_cycle_ns or 0
-            spin_until(main_ex, lambda: bool(recorder.data.js_stamp)
-                       and recorder.data.js_stamp[-1] >= last + period_ns, 2.0,
-                       'final joint_states')
+            joints = recorder.data.joint_states
+            spin_until(main_ex, lambda: joints.last_stamp is not None
+                       and joints.last_stamp >= last + period_ns, 2.0, 'final joint_states')
         wall = time.perf_counter() - wall0
+        rss.sample(scene.duration, force=True)      # the end of the run, before the metrics
         finish()
         data = recorder.data
-        if not data.command_log_ns:
+        if data.first_command_log_ns is None:
             raise DemoError('the scenario player\'s commands were not recorded')
-        start_ns = data.command_log_ns[0]
+        start_ns = data.first_command_log_ns
         end_ns = start_ns + int(round(scene.duration * 1e9))
         run = topic_run(data, start_ns, end_ns, period_ns)
         model = ctrl.settings.model
@@ -361,7 +534,14 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         metrics.update({'sim_time': len(run.t) * period_ns * 1e-9, 'wall_time': wall,
                         'cycles': int(len(run.t)), 'controller': ctrl.settings.controller,
                         'scenario': scene.name, 'seed': scene.seed})
-        messages = sum(data.counts.values())
+        metrics.update(rss.metrics())
+        recorded = dict(data.counts)
+        published = dict(published)
+        messages = sum(recorded.values())
+        metrics.update({
+            'messages_published': sum(published.values()), 'messages_recorded': messages,
+            'count_mismatch_topics': sorted(t for t in recorded
+                                            if recorded[t] != published.get(t))})
         bag_path = None
         if bag is not None:
             bag.close()
@@ -376,7 +556,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                steer_rate_cmd=run.steer_rate_cmd, actual=actual,
                                title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
             (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
-        return DemoResult(metrics, run, bag_path, figures, messages)
+        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded)
     except LockstepTimeout as exc:
         raise DemoError(f'a node stopped reacting: {exc}') from None
     finally:
@@ -387,6 +567,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         for node in nodes:
             node.destroy_node()
         rclpy.try_shutdown(context=context)
+        if recorder is not None:
+            recorder.data.close()
 
 
 def _clean(value):

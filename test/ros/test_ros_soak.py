@@ -1,8 +1,10 @@
 """A shortened soak: the random scenario through both nodes on simulated time, recorded.
 
-The whole 2-hour run is ``cob-icm demo --scenario random --duration 7200 --fast
---controller sphere`` (about 45 minutes here: the lockstep costs ~3.5 ms of wall time per
-10 ms step); the test runs 60 s of it.
+The whole 2-hour run is ``./run demo --scenario random --duration 7200 --controller sphere
+--json`` (about 45 minutes here: the lockstep costs ~3.5 ms of wall time per 10 ms step); the
+test runs 60 s of it.  Both check the same: no limit violation, the demo's own measurement of
+its resident-memory growth (VmRSS after the warm-up to the end of the run) under 10 MiB, and
+every message published on a recorded topic in the bag.
 """
 
 from __future__ import annotations
@@ -25,21 +27,31 @@ def _max_rss_mib() -> float:
 
 def test_random_soak_through_both_nodes(tmp_path):
     run_demo('random', duration=5.0, controller='sphere', out=tmp_path / 'warm', plot=False)
-    rss_before = _max_rss_mib()
+    peak_before = _max_rss_mib()
     result = run_demo('random', duration=DURATION, seed=3, controller='sphere',
                       out=tmp_path, plot=False)
-    rss_growth = _max_rss_mib() - rss_before
+    peak_growth = _max_rss_mib() - peak_before
     m = result.metrics
     assert m['cycles'] == int(DURATION * 20)
     assert m['steer_rate_violations'] == 0 and m['drive_rate_violations'] == 0
     assert m['max_slip'] < 0.05
-    assert rss_growth < 10.0, f'resident memory grew by {rss_growth:.1f} MiB'
+    # the run's own resident memory, sampled once a simulated second from the end of the
+    # warm-up (6 s here) to the end of the run, before the metrics are computed
+    assert m['rss_baseline_mib'] is not None, 'VmRSS was not sampled'
+    assert m['rss_growth_mib'] < 10.0, f'resident memory grew by {m["rss_growth_mib"]:.1f} MiB'
+    assert m['rss_peak_growth_mib'] < 10.0
+    # and the process's peak, metrics included, past the warm-up run's
+    assert peak_growth < 10.0, f'peak resident memory grew by {peak_growth:.1f} MiB'
     meta = yaml.safe_load((result.bag / 'metadata.yaml').read_text())
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
-    # every message published was recorded: the topics published together have equal
-    # counts, and the counts are those of the run's cycles and plant steps
-    # (fig8's 10 s: 201 and 1006, one more cycle and half a cycle of steps than 10 s)
+    # every message published was recorded: the nodes' publish calls, counted per topic,
+    # equal the recorder's and the bag's counts
+    assert result.published == result.recorded == counts
+    assert m['count_mismatch_topics'] == []
+    assert m['messages_published'] == m['messages_recorded'] == sum(counts.values())
+    # the topics published together have equal counts, those of the run's cycles and plant
+    # steps (fig8's 10 s: 201 and 1006, one more cycle and half a cycle of steps than 10 s)
     assert {counts[t] for t in CYCLE_TOPICS} == {int(DURATION * 20) + 1}
     assert {counts[t] for t in STEP_TOPICS} == {int(round((DURATION + 0.05) * 100)) + 1}
     assert sum(counts.values()) == result.messages
