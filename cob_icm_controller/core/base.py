@@ -26,7 +26,7 @@ import math
 
 import numpy as np
 
-from .angles import diff, wrap
+from .angles import TWO_PI, diff, wrap
 
 
 class ConfigError(ValueError):
@@ -274,6 +274,85 @@ class BaseModel:
         along = rho * (np.cos(steer_angle) * ux + np.sin(steer_angle) * uy)
         omega = rho * math.sin(theta) / self.d_max
         return (along - self.d_w * (omega + steer_rate)) / self.r + self.coupling * steer_rate
+
+    # ------------------------------------------------ scalar fast paths (lists)
+    # The controllers' per-cycle work on N ~ 4 wheels, written with Python floats: numpy's
+    # per-call overhead dominated on arrays that small.  Each does the same floating-point
+    # operations in the same order as its numpy counterpart above (so the results are the
+    # same to the last bit, tested in test/core/test_fastpath.py), on lists of N floats.
+
+    def geometry_lists(self) -> tuple[list, list]:
+        """Return the steering-axis positions as two lists of floats ``(x, y)``."""
+        return self.x.tolist(), self.y.tolist()
+
+    def icm_steering_lists(self, phi: float, theta: float, phi_dot: float,
+                           theta_dot: float, xs=None, ys=None):
+        """Return :meth:`icm_steering` as ``(ux, uy, steer_rate, rho_max)`` with lists.
+
+        ``xs``/``ys`` are :meth:`geometry_lists` (computed when omitted).  On a steering
+        axis (``|u_i| = 0``) the steer rate is nan, where numpy's division gives nan or inf:
+        callers treat every non-finite value alike.
+        """
+        if xs is None:
+            xs, ys = self.geometry_lists()
+        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
+        d_max = self.d_max
+        sd = st / d_max
+        cd = ct / d_max
+        a_x = ct * cp
+        a_y = ct * sp
+        # dux = -ct sp phi_dot + (-st cp theta_dot) - cd theta_dot y, left to right
+        b_x = -ct * sp * phi_dot + (-st * cp * theta_dot)
+        b_y = ct * cp * phi_dot + (-st * sp * theta_dot)
+        c = cd * theta_dot
+        ux, uy, rate = [], [], []
+        peak2 = -1.0
+        for x, y in zip(xs, ys):
+            u = a_x - sd * y
+            v = a_y + sd * x
+            du = b_x - c * y
+            dv = b_y + c * x
+            norm2 = u * u + v * v
+            rate.append((u * dv - v * du) / norm2 if norm2 != 0.0 else math.nan)
+            if norm2 > peak2:
+                peak2 = norm2
+            ux.append(u)
+            uy.append(v)
+        # sqrt is monotonic and correctly rounded: max of the roots = root of the max
+        rho_max = self.config.max_drive_rate * self.r / (
+            math.sqrt(peak2) + abs(self.d_w) * abs(sd))
+        return ux, uy, rate, rho_max
+
+    @staticmethod
+    def steer_angles_lists(ux, uy, current) -> tuple[list, list]:
+        """Return :meth:`steer_angles` for axis velocities ``(ux, uy)`` as two lists.
+
+        ``current`` is a sequence of N floats.  The "moving" test uses math.hypot, which may
+        differ from numpy's hypot in the last bit; it only decides ``speed > 1e-9``.
+        """
+        pi, two_pi = math.pi, TWO_PI
+        atan2, hypot = math.atan2, math.hypot
+        angle, sign = [], []
+        for u, v, cur in zip(ux, uy, current):
+            forward = (atan2(v, u) - cur + pi) % two_pi - pi
+            backward = forward + pi if forward < 0.0 else forward - pi
+            use_back = abs(backward) < abs(forward)
+            if hypot(u, v) > 1e-9:
+                angle.append(cur + (backward if use_back else forward))
+                sign.append(-1.0 if use_back else 1.0)
+            else:
+                angle.append(cur)
+                sign.append(1.0)
+        return angle, sign
+
+    def icm_drive_rates_lists(self, rho: float, theta: float, ux, uy, steer_angle,
+                              steer_rate) -> list:
+        """Return :meth:`icm_drive_rates` for lists of N floats, as a list."""
+        cos, sin = math.cos, math.sin
+        omega = rho * math.sin(theta) / self.d_max
+        d_w, r, coupling = self.d_w, self.r, self.coupling
+        return [(rho * (cos(s) * u + sin(s) * v) - d_w * (omega + w)) / r + coupling * w
+                for u, v, s, w in zip(ux, uy, steer_angle, steer_rate)]
 
     def wheel_rates(self, steer_rate, drive_rate) -> np.ndarray:
         """Return the wheels' own rolling rates (rad/s) from motor rates (coupling removed)."""

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -91,74 +92,147 @@ class WheelModulePlant:
     def state(self) -> WheelState:
         """Return a copy of the current wheel states."""
         n = self.n
-        pos, rate = np.array(self._position), np.array(self._rate)
-        return WheelState(pos[:n], rate[:n], pos[n:], rate[n:])
+        pos, rate = self._position, self._rate
+        array = np.array
+        return WheelState(array(pos[:n]), array(rate[:n]), array(pos[n:]), array(rate[n:]))
 
     def command(self, cmd: WheelCommand) -> None:
         """Give a command now; it takes effect ``delay`` seconds later."""
-        segment = (np.concatenate([cmd.steer_angle, cmd.drive_angle]).tolist(),
-                   np.concatenate([cmd.steer_rate, cmd.drive_rate]).tolist(),
-                   np.concatenate([cmd.steer_accel, cmd.drive_accel]).tolist())
-        if not all(np.isfinite(v).all() for v in segment):
+        segment = (_floats(cmd.steer_angle) + _floats(cmd.drive_angle),
+                   _floats(cmd.steer_rate) + _floats(cmd.drive_rate),
+                   _floats(cmd.steer_accel) + _floats(cmd.drive_accel))
+        if not all(map(math.isfinite, segment[0] + segment[1] + segment[2])):
             raise ValueError('wheel command with non-finite values')
         self._pending.append((self.time + self.config.delay, segment))
         self._last_command_time = self.time
 
     def advance(self, duration: float) -> WheelState:
-        """Integrate ``duration`` seconds and return the wheel states at the end."""
+        """Integrate ``duration`` seconds and return the wheel states at the end.
+
+        The integration steps are scheduled first (step length, the segment in force and
+        its age), then each motor is integrated through them in turn: the motors do not
+        interact within a step, so this is the step-by-step integration reordered.
+        """
         end = self.time + duration
         step = self.config.step
+        timeout = self.config.command_timeout
+        last_command = self._last_command_time
         pending = self._pending
-        while self.time < end - 1e-12:
-            while pending and pending[0][0] <= self.time + 1e-12:
+        t = self.time
+        run, run_active = [], None      # steps of one segment: (h, tau0, tau1) or h
+        while t < end - 1e-12:
+            while pending and pending[0][0] <= t + 1e-12:
                 _, self._active = pending.popleft()
-                self._active_since = self.time
-            t_next = min(end, self.time + step)
+                self._active_since = t
+            t_next = min(end, t + step)
             if pending and pending[0][0] < t_next - 1e-12:
                 t_next = pending[0][0]
-            self._integrate(t_next - self.time)
-            self.time = t_next
+            h = t_next - t
+            if h > 0.0:
+                active = self._active
+                if active is None or t - last_command > timeout:
+                    active = None
+                    entry = h
+                else:
+                    tau0 = t - self._active_since
+                    entry = (h, tau0, tau0 + h)
+                if run and active is not run_active:
+                    self._integrate_run(run, run_active)
+                    run = []
+                run_active = active
+                run.append(entry)
+            self.time = t = t_next
+        if run:
+            self._integrate_run(run, run_active)
         return self.state
 
     def _integrate(self, h: float) -> None:
-        """Integrate one step of ``h`` seconds."""
+        """Integrate one step of ``h`` seconds from the current time (no schedule)."""
         if h <= 0.0:
             return
+        active = self._active
+        if active is None or self.time - self._last_command_time > self.config.command_timeout:
+            self._integrate_run([h], None)
+        else:
+            tau0 = self.time - self._active_since
+            self._integrate_run([(h, tau0, tau0 + h)], active)
+
+    def _integrate_run(self, run: list, active) -> None:
+        """Integrate consecutive steps of one segment, motor by motor.
+
+        ``run`` holds ``(h, tau0, tau1)`` per step of the segment ``active`` (reference
+        times from its start), or just ``h`` per step when braking (``active`` None).
+        """
         n = self.n
         rate, position = self._rate, self._position
         rate_max, accel_max = self._rate_max, self._accel_max
-        stopped = (self._active is None
-                   or self.time - self._last_command_time > self.config.command_timeout)
-        if not stopped:
-            ref_angle, ref_rate, ref_accel = self._active
-            tau0 = self.time - self._active_since
-            tau1 = tau0 + h
+        m = len(run)
+        clipped = [False] * m
+        if active is None:
+            for i in range(2 * n):
+                # demand 0 is within the rate limit: only the acceleration limit can clip
+                a_max = accel_max[i]
+                r0, p = rate[i], position[i]
+                for j in range(m):
+                    h = run[j]
+                    reach = a_max * h
+                    change = 0.0 - r0
+                    if change > reach:
+                        if change > reach * (1.0 + 1e-9):
+                            clipped[j] = True
+                        change = reach
+                    elif change < -reach:
+                        if change < -reach * (1.0 + 1e-9):
+                            clipped[j] = True
+                        change = -reach
+                    r1 = r0 + change
+                    p += 0.5 * (r0 + r1) * h
+                    r0 = r1
+                rate[i], position[i] = r0, p
+        else:
+            ref_angle, ref_rate, ref_accel = active
             gain = self.config.steer_position_gain
-        clipped = False
-        for i in range(2 * n):
-            if stopped:
-                demand = 0.0
-            else:
-                demand = ref_rate[i] + ref_accel[i] * tau1
-                if i < n:          # steering: track the reference angle
-                    ref = ref_angle[i] + (ref_rate[i] + 0.5 * ref_accel[i] * tau0) * tau0
-                    demand += gain * (ref - position[i])
-            limit = rate_max[i]
-            if demand > limit:
-                demand, clipped = limit, True
-            elif demand < -limit:
-                demand, clipped = -limit, True
-            reach = accel_max[i] * h
-            r0 = rate[i]
-            change = demand - r0
-            if change > reach:
-                clipped = clipped or change > reach * (1.0 + 1e-9)
-                change = reach
-            elif change < -reach:
-                clipped = clipped or change < -reach * (1.0 + 1e-9)
-                change = -reach
-            r1 = r0 + change
-            position[i] += 0.5 * (r0 + r1) * h
-            rate[i] = r1
-        self.steps += 1
-        self.clipped_steps += clipped
+            for i in range(2 * n):
+                limit, a_max = rate_max[i], accel_max[i]
+                rr, ra = ref_rate[i], ref_accel[i]
+                steering = i < n
+                if steering:
+                    angle0, half_ra = ref_angle[i], 0.5 * ra
+                r0, p = rate[i], position[i]
+                for j in range(m):
+                    h, tau0, tau1 = run[j]
+                    demand = rr + ra * tau1
+                    if steering:           # track the reference angle
+                        demand += gain * (angle0 + (rr + half_ra * tau0) * tau0 - p)
+                    if demand > limit:
+                        demand = limit
+                        clipped[j] = True
+                    elif demand < -limit:
+                        demand = -limit
+                        clipped[j] = True
+                    reach = a_max * h
+                    change = demand - r0
+                    if change > reach:
+                        if change > reach * (1.0 + 1e-9):
+                            clipped[j] = True
+                        change = reach
+                    elif change < -reach:
+                        if change < -reach * (1.0 + 1e-9):
+                            clipped[j] = True
+                        change = -reach
+                    r1 = r0 + change
+                    p += 0.5 * (r0 + r1) * h
+                    r0 = r1
+                rate[i], position[i] = r0, p
+        self.steps += m
+        self.clipped_steps += sum(clipped)
+
+
+_F64 = np.dtype(float)
+
+
+def _floats(values) -> list:
+    """Return a command array's values as a list of floats."""
+    if type(values) is np.ndarray and values.dtype is _F64 and values.ndim == 1:
+        return values.tolist()
+    return np.asarray(values, dtype=float).ravel().tolist()

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .angles import diff, wrap_scalar
+from .angles import TWO_PI, diff, wrap_scalar
 from .base import _check_range
 
 
@@ -87,3 +87,79 @@ def attractive_force(x, x_dot, x_target, gains: PotentialGains):
     force = np.array([-gains.k_nu * (float(x_dot[0]) - nu * d_phi),              # eq 19
                       -gains.k_nu * (float(x_dot[1]) - nu * d_theta)])
     return force, np.array([d_phi, d_theta]), nu
+
+
+# ---------------------------------------------------------- scalar fast paths (floats)
+# The paper controller's per-cycle work with Python floats: on 2N ~ 8 singular points numpy's
+# per-call overhead was most of the cost.  Same operations in the same order as the numpy
+# functions above, so the same results to the last bit (test/core/test_fastpath.py).
+
+def pairwise_sum(values) -> float:
+    """Sum a list of floats in exactly numpy's order (``np.add.reduce``'s pairwise sum).
+
+    Below 8 terms numpy adds them one by one, up to 128 in 8 interleaved partial sums, above
+    that it splits the list in two; so a sum here equals ``np.sum`` of the same values.
+    """
+    n = len(values)
+    if n < 8:
+        res = 0.0
+        for v in values:
+            res += v
+        return res
+    if n <= 128:
+        r0, r1, r2, r3, r4, r5, r6, r7 = values[:8]
+        stop = n - n % 8
+        for i in range(8, stop, 8):
+            r0 += values[i]
+            r1 += values[i + 1]
+            r2 += values[i + 2]
+            r3 += values[i + 3]
+            r4 += values[i + 4]
+            r5 += values[i + 5]
+            r6 += values[i + 6]
+            r7 += values[i + 7]
+        res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+        for i in range(stop, n):
+            res += values[i]
+        return res
+    half = n // 2
+    half -= half % 8
+    return pairwise_sum(values[:half]) + pairwise_sum(values[half:])
+
+
+def repulsive_force_scalar(phi: float, theta: float, singular, gains: PotentialGains):
+    """Return :func:`repulsive_force` at one ICM (phi, theta) as two floats.
+
+    ``singular`` is a sequence of (phi, theta) pairs of floats (``points.tolist()``).
+    """
+    a, b = gains.a, gains.b
+    eta, inv_r0 = gains.eta, 1.0 / gains.r_0
+    pi, two_pi, sqrt = math.pi, TWO_PI, math.sqrt
+    f_phi, f_theta = [], []
+    for s_phi, s_theta in singular:
+        dphi = (phi - s_phi + pi) % two_pi - pi
+        dtheta = theta - s_theta
+        p, q = dphi / a, dtheta / b
+        r = sqrt(p * p + q * q)
+        if not r > 1e-9:        # np.maximum(r, 1e-9), nan included
+            r = 1e-9 if r == r else r
+        scale = eta * (1.0 / r - inv_r0)
+        if not scale >= 0.0:
+            scale = 0.0 if scale == scale else scale
+        scale = scale / (r * r * r)
+        f_phi.append(scale * dphi)
+        f_theta.append(scale * dtheta)
+    return pairwise_sum(f_phi) / a ** 2, pairwise_sum(f_theta) / b ** 2
+
+
+def attractive_force_scalar(phi: float, theta: float, phi_dot: float, theta_dot: float,
+                            phi_target: float, theta_target: float, gains: PotentialGains):
+    """Return :func:`attractive_force` as floats ``(f_phi, f_theta, d_phi, d_theta, nu)``."""
+    e_phi = wrap_scalar(phi_target - phi)
+    e_theta = theta_target - theta
+    gain = gains.k_p / gains.k_nu
+    d_phi, d_theta = gain * e_phi, gain * e_theta                               # eq 20
+    speed = math.hypot(d_phi, d_theta)
+    nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0                  # eq 21
+    return (-gains.k_nu * (phi_dot - nu * d_phi), -gains.k_nu * (theta_dot - nu * d_theta),
+            d_phi, d_theta, nu)

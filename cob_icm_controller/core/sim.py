@@ -82,19 +82,28 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     next_report = wall0 + 2.0
     state = plant.state
     initial_twist = model.forward(state.steer_angle, state.steer_rate, state.drive_rate)[0]
+    # the loop with its lookups hoisted: at ~100 us per cycle the bookkeeping counts
+    step, command, advance = ctrl.step, plant.command, plant.advance
+    steer_angle_cmd, steer_rate_cmd, drive_rate_cmd = (
+        out['steer_angle_cmd'], out['steer_rate_cmd'], out['drive_rate_cmd'])
+    steer_angle_out, steer_rate_out, drive_rate_out = (
+        out['steer_angle'], out['steer_rate'], out['drive_rate'])
+    error_out, force_out, velocity_out = debug['error'], debug['force'], debug['velocity']
     for k in range(k_total):
-        cmd = ctrl.step(target[k], state)
-        plant.command(cmd)
-        state = plant.advance(dt)
-        out['steer_angle_cmd'][k] = cmd.steer_angle
-        out['steer_rate_cmd'][k] = cmd.steer_rate
-        out['drive_rate_cmd'][k] = cmd.drive_rate
-        out['steer_angle'][k] = state.steer_angle
-        out['steer_rate'][k] = state.steer_rate
-        out['drive_rate'][k] = state.drive_rate
+        cmd = step(target[k], state)
+        command(cmd)
+        state = advance(dt)
+        steer_angle_cmd[k] = cmd.steer_angle
+        steer_rate_cmd[k] = cmd.steer_rate
+        drive_rate_cmd[k] = cmd.drive_rate
+        steer_angle_out[k] = state.steer_angle
+        steer_rate_out[k] = state.steer_rate
+        drive_rate_out[k] = state.drive_rate
         icm[k] = ctrl.icm
-        for name in debug:
-            debug[name][k] = ctrl.debug[name]
+        info = ctrl.debug
+        error_out[k] = info['error']
+        force_out[k] = info['force']
+        velocity_out[k] = info['velocity']
         if progress and (k & 255) == 0 and time.perf_counter() > next_report:
             wall = time.perf_counter() - wall0
             tty = sys.stderr.isatty()

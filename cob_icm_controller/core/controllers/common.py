@@ -99,6 +99,32 @@ class RhoControl:
         return new
 
 
+def last_lists(cmd: WheelCommand) -> tuple[list, list, list, list]:
+    """Return a command's steer angle, steer rate, drive angle and drive rate as float lists."""
+    return (np.asarray(cmd.steer_angle, dtype=float).tolist(),
+            np.asarray(cmd.steer_rate, dtype=float).tolist(),
+            np.asarray(cmd.drive_angle, dtype=float).tolist(),
+            np.asarray(cmd.drive_rate, dtype=float).tolist())
+
+
+def command_from_lists(dt: float, steer_angle: list, steer_rate: list, drive_rate: list,
+                       last_steer_rate: list, last_drive_angle: list,
+                       last_drive_rate: list):
+    """Do :meth:`Controller._command`'s arithmetic on float lists.
+
+    The fast paths' version: the same operations per wheel, numpy arrays built once.
+    Returns ``(command, lists)`` with ``lists`` = :func:`last_lists` of the command.
+    """
+    steer_accel = [(w - lw) / dt for w, lw in zip(steer_rate, last_steer_rate)]
+    drive_angle = [la + 0.5 * (d + ld) * dt
+                   for la, d, ld in zip(last_drive_angle, drive_rate, last_drive_rate)]
+    drive_accel = [(d - ld) / dt for d, ld in zip(drive_rate, last_drive_rate)]
+    array = np.array
+    cmd = WheelCommand(array(steer_angle), array(steer_rate), array(steer_accel),
+                       array(drive_angle), array(drive_rate), array(drive_accel))
+    return cmd, (steer_angle, steer_rate, drive_angle, drive_rate)
+
+
 class Controller:
     """One control cycle: (target ICM, measured wheels) -> wheel set points."""
 

@@ -8,8 +8,9 @@ import numpy as np
 
 from ..angles import wrap_scalar
 from ..base import WheelCommand, WheelState
-from ..potential import attractive_force, repulsive_force
-from .common import Controller
+from ..potential import (attractive_force, attractive_force_scalar, repulsive_force,
+                         repulsive_force_scalar)
+from .common import Controller, command_from_lists, last_lists
 
 HALF_PI = 0.5 * np.pi
 
@@ -29,9 +30,80 @@ class PaperController(Controller):
         """Set up and cache the singular points (eq 13)."""
         super().__init__(model, config, dt)
         self.singular = model.singular_points()
+        self._cache_singular = (None, None)     # (source array, its rows as float pairs)
+        self._cache_model = (None, None, None)  # (model, axis x list, axis y list)
+        self._cache_target = (None, None)       # (limited target array, its float list)
+        self._cache_last = (None, None)         # (last command, its arrays as lists)
 
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
-        """Advance the ICM one step towards ``target`` and return the wheel set points."""
+        """Advance the ICM one step towards ``target`` and return the wheel set points.
+
+        Computed with Python floats over the N wheels (numpy's per-call overhead was most
+        of the cost on arrays this small); :meth:`step_numpy` is the same step composed of
+        the numpy functions and gives the same numbers.
+        """
+        if self.aligning:
+            return self._align_command()
+        gains = self.config.gains
+        dt = self.dt
+        model = self.model
+        if self._cache_model[0] is not model:
+            self._cache_model = (model,) + model.geometry_lists()
+        _, xs, ys = self._cache_model
+        if self._cache_singular[0] is not self.singular:
+            self._cache_singular = (self.singular, [tuple(p) for p in self.singular.tolist()])
+        singular = self._cache_singular[1]
+        limited = self.limited_target(target)
+        if self._cache_target[0] is not limited:
+            self._cache_target = (limited, limited.tolist())
+        rho_d, phi_d, theta_d = self._cache_target[1]
+        last = self.last
+        if self._cache_last[0] is not last:
+            self._cache_last = (last, last_lists(last))
+        last_angle, last_rate, last_drive_angle, last_drive_rate = self._cache_last[1]
+
+        phi0, theta0 = self.phi, self.theta
+        ft_phi, ft_theta, _, _, _ = attractive_force_scalar(
+            phi0, theta0, self.phi_dot, self.theta_dot, phi_d, theta_d, gains)
+        fs_phi, fs_theta = repulsive_force_scalar(phi0, theta0, singular, gains)
+        f_phi, f_theta = ft_phi + fs_phi, ft_theta + fs_theta
+        mass = gains.virtual_mass
+        v_phi = self.phi_dot + f_phi / mass * dt
+        v_theta = self.theta_dot + f_theta / mass * dt
+        # eq 21's nu caps the attraction only; the speed itself is held to v_max as well
+        # (see step_numpy)
+        speed = math.hypot(v_phi, v_theta)
+        if speed > gains.v_max:
+            factor = gains.v_max / speed
+            v_phi, v_theta = v_phi * factor, v_theta * factor
+        phi = wrap_scalar(phi0 + v_phi * dt)
+        theta = theta0 + v_theta * dt
+        if abs(theta) > HALF_PI:                # the plane ends at pure rotation
+            theta = min(max(theta, -HALF_PI), HALF_PI)
+            v_theta = 0.0
+        self.debug = {'error': np.array((wrap_scalar(phi_d - phi0), theta_d - theta0)),
+                      'force': np.array((f_phi, f_theta)),
+                      'velocity': np.array((v_phi, v_theta))}
+        self.phi, self.theta = phi, theta
+        self.phi_dot, self.theta_dot = v_phi, v_theta
+        ux, uy, steer_rate, rho_max = model.icm_steering_lists(phi, theta, v_phi, v_theta,
+                                                               xs, ys)
+        rho = self.rho_control.step(rho_d, dt, rho_max)
+        steer, _ = model.steer_angles_lists(ux, uy, last_angle)                # eq 9
+        # on a steering axis eq 10 is unbounded: ask for what the angle step needs
+        isfinite = math.isfinite
+        for i, w in enumerate(steer_rate):
+            if not isfinite(w):
+                steer_rate[i] = (steer[i] - last_angle[i]) / dt
+        drive_rate = model.icm_drive_rates_lists(rho, theta, ux, uy, steer, steer_rate)  # eq 11
+        cmd, lists = command_from_lists(dt, steer, steer_rate, drive_rate, last_rate,
+                                        last_drive_angle, last_drive_rate)
+        self.last = cmd
+        self._cache_last = (cmd, lists)
+        return cmd
+
+    def step_numpy(self, target, measured: WheelState | None = None) -> WheelCommand:
+        """Do :meth:`step` with the numpy functions (the reference for the fast path)."""
         if self.aligning:
             return self._align_command()
         gains = self.config.gains
