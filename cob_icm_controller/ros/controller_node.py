@@ -10,6 +10,12 @@ Topics (relative names; QoS reliable, volatile, depth 10):
   geometry_msgs/TwistStamped on ``cmd_vel_active`` and diagnostic_msgs/DiagnosticArray on
   ``diagnostics``, all five once per cycle with the same stamp.
 
+Each cycle fills message objects built once (joint names, frame ids and the diagnostic
+keys are set at start-up and when a parameter change rebuilds the core); icm_state,
+icm_target, cmd_vel_active and diagnostics are only filled and published while something
+subscribes to them (a message without a subscriber is delivered to nobody; counted by the
+middleware's matched subscriptions).  wheel_commands is published every cycle.
+
 Arbitration: the freshest Twist of the highest-priority source younger than
 ``command_timeout`` is the target.  With no fresh source the target is rho = 0 with the last
 phi and theta: the controller core's rho loop brings the base to rest within its
@@ -37,6 +43,7 @@ steering angles held) is published and its delivery awaited briefly.
 
 from __future__ import annotations
 
+import array
 from dataclasses import dataclass
 import math
 import time
@@ -49,7 +56,7 @@ from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
 from ..core.config import base_config, controller_config
@@ -60,6 +67,13 @@ from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, parameter_list, run_main
 
 NODE_NAME = 'icm_controller'
+
+#: the keys of the controller's diagnostic status, in the order they are published
+DIAGNOSTIC_KEYS = (
+    'controller', 'rate_hz', 'active_source', 'target_rho', 'target_phi', 'target_theta',
+    'icm_rho', 'icm_phi', 'icm_theta', 'max_steer_rate_cmd', 'feedback_age',
+    'rejected_twists', 'limited_twists', 'rejected_joint_states', 'stale_joints',
+    'feedback_losses', 'cycles')
 
 
 # ------------------------------------------------------------------------ settings
@@ -216,6 +230,14 @@ class JointFeedback:
 
 
 # ------------------------------------------------------------------------ the node
+def _fill_vector3(msg: Vector3Stamped, xyz, sec: int, nanosec: int) -> None:
+    """Set a Vector3Stamped's stamp and its three values (rho, phi, theta for an ICM)."""
+    stamp = msg.header.stamp
+    stamp.sec, stamp.nanosec = sec, nanosec
+    vector = msg.vector
+    vector.x, vector.y, vector.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
+
+
 class IcmControllerNode(Node):
     """The controller node: parameters -> controller core; Twist sources -> wheel set points."""
 
@@ -261,6 +283,7 @@ class IcmControllerNode(Node):
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
         self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
         self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
         self.get_logger().info(
@@ -326,11 +349,25 @@ class IcmControllerNode(Node):
                     f'scaled down along its direction to rho {limited[0]:.3g} m/s '
                     f'({source.limited} so far)', throttle_duration_sec=1.0)
         self._publish_command(cmd, now_ns)
-        self.icm_state_pub.publish(convert.vector3_stamped_msg(self.controller.icm, now_ns))
-        self.icm_target_pub.publish(convert.vector3_stamped_msg(limited, now_ns))
-        active_twist = icm_to_twist(limited[0], limited[1], limited[2], s.model.d_max)
-        self.cmd_vel_active_pub.publish(
-            convert.twist_stamped_msg(active_twist, now_ns, 'base_link'))
+        sec, nanosec = divmod(now_ns, 1_000_000_000)
+        if self.icm_state_pub.get_subscription_count():
+            msg = self._icm_state_msg
+            _fill_vector3(msg, self.controller.icm, sec, nanosec)
+            self.icm_state_pub.publish(msg)
+        if self.icm_target_pub.get_subscription_count():
+            msg = self._icm_target_msg
+            _fill_vector3(msg, limited, sec, nanosec)
+            self.icm_target_pub.publish(msg)
+        if self.cmd_vel_active_pub.get_subscription_count():
+            active_twist = icm_to_twist(limited[0], limited[1], limited[2], s.model.d_max)
+            msg = self._cmd_vel_active_msg
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = sec, nanosec
+            twist = msg.twist
+            twist.linear.x = float(active_twist[0])
+            twist.linear.y = float(active_twist[1])
+            twist.angular.z = float(active_twist[2])
+            self.cmd_vel_active_pub.publish(msg)
         self._publish_diagnostics(now_ns, cmd)
 
     def _watch_feedback(self, now_ns: int) -> None:
@@ -352,15 +389,43 @@ class IcmControllerNode(Node):
             self.get_logger().info('joint_states back: restarted from the measured wheel '
                                    'states')
 
-    def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
+    def _build_messages(self) -> None:
+        """Build the message objects every cycle fills (again after a parameter change).
+
+        Publishing serializes a message at once, so one object per topic serves every cycle.
+        """
         base = self.settings.base
-        self.wheel_commands_pub.publish(
-            convert.trajectory_msg(cmd, base.steer_joints, base.drive_joints, now_ns))
+        traj = JointTrajectory()
+        traj.joint_names = list(base.steer_joints) + list(base.drive_joints)
+        point = JointTrajectoryPoint()
+        traj.points = [point]
+        self._trajectory_msg, self._trajectory_point = traj, point
+        self._icm_state_msg = Vector3Stamped()
+        self._icm_target_msg = Vector3Stamped()
+        self._cmd_vel_active_msg = TwistStamped()
+        self._cmd_vel_active_msg.header.frame_id = 'base_link'
+        self._diagnostic_values = [KeyValue(key=key) for key in DIAGNOSTIC_KEYS]
+        self._diagnostic_status = DiagnosticStatus(
+            name=f'{self.get_name()}: ICM control', hardware_id='cob_icm_controller',
+            values=self._diagnostic_values)
+        self._diagnostic_array = DiagnosticArray(status=[self._diagnostic_status])
+
+    def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
+        msg, point = self._trajectory_msg, self._trajectory_point
+        stamp = msg.header.stamp
+        stamp.sec, stamp.nanosec = divmod(int(now_ns), 1_000_000_000)
+        point.positions = array.array('d', cmd.steer_angle.tolist() + cmd.drive_angle.tolist())
+        point.velocities = array.array('d', cmd.steer_rate.tolist() + cmd.drive_rate.tolist())
+        point.accelerations = array.array('d', cmd.steer_accel.tolist()
+                                          + cmd.drive_accel.tolist())
+        self.wheel_commands_pub.publish(msg)
         self.last_command = cmd
         self.last_command_stamp_ns = now_ns
         self.commands_published += 1
 
     def _publish_diagnostics(self, now_ns: int, cmd: WheelCommand | None) -> None:
+        if not self.diagnostics_pub.get_subscription_count():
+            return
         s = self.settings
         age = self.feedback.age(now_ns)
         if not self.started:
@@ -377,28 +442,30 @@ class IcmControllerNode(Node):
                 message = (f'joint_states stale: {age:.3g} s old (feedback_timeout '
                            f'{s.feedback_timeout:g} s); commanding rest')
         icm = self.controller.icm
-        values = {
-            'controller': s.controller,
-            'rate_hz': f'{s.rate_hz:g}',
-            'active_source': self.active.topic if self.active else '',
-            'target_rho': f'{self.target[0]:.6g}', 'target_phi': f'{self.target[1]:.6g}',
-            'target_theta': f'{self.target[2]:.6g}',
-            'icm_rho': f'{icm[0]:.6g}', 'icm_phi': f'{icm[1]:.6g}', 'icm_theta': f'{icm[2]:.6g}',
-            'max_steer_rate_cmd': (f'{float(np.max(np.abs(cmd.steer_rate))):.6g}'
-                                   if cmd is not None else ''),
-            'feedback_age': f'{age:.6g}',
-            'rejected_twists': str(sum(src.rejected for src in self.sources)),
-            'limited_twists': str(sum(src.limited for src in self.sources)),
-            'rejected_joint_states': str(self.rejected_joint_states),
-            'stale_joints': ' '.join(self.stale_joints) if self.started else '',
-            'feedback_losses': str(self.feedback_losses),
-            'cycles': str(self.cycles),
-        }
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: ICM control',
-                                  message=message, hardware_id='cob_icm_controller',
-                                  values=[KeyValue(key=k, value=v) for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = convert.time_msg(now_ns)
+        target = self.target
+        values = (                                      # in the order of DIAGNOSTIC_KEYS
+            s.controller,
+            f'{s.rate_hz:g}',
+            self.active.topic if self.active else '',
+            f'{target[0]:.6g}', f'{target[1]:.6g}', f'{target[2]:.6g}',
+            f'{icm[0]:.6g}', f'{icm[1]:.6g}', f'{icm[2]:.6g}',
+            f'{float(np.max(np.abs(cmd.steer_rate))):.6g}' if cmd is not None else '',
+            f'{age:.6g}',
+            str(sum(src.rejected for src in self.sources)),
+            str(sum(src.limited for src in self.sources)),
+            str(self.rejected_joint_states),
+            ' '.join(self.stale_joints) if self.started else '',
+            str(self.feedback_losses),
+            str(self.cycles),
+        )
+        for item, value in zip(self._diagnostic_values, values):
+            item.value = value
+        status = self._diagnostic_status
+        status.level = level
+        status.message = message
+        array = self._diagnostic_array
+        stamp = array.header.stamp
+        stamp.sec, stamp.nanosec = divmod(int(now_ns), 1_000_000_000)
         self.diagnostics_pub.publish(array)
 
     # ------------------------------------------------------------- runtime changes
@@ -408,6 +475,7 @@ class IcmControllerNode(Node):
         controller = settings.make_controller()
         transfer_state(self.controller, controller)
         self.controller = controller
+        self._build_messages()
         if settings.rate_hz != old.rate_hz:
             self.destroy_timer(self.timer)
             self.timer = self.create_timer(1.0 / settings.rate_hz, self._on_cycle)

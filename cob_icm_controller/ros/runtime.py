@@ -11,7 +11,8 @@ from typing import Callable, Iterable, Sequence
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
+from rclpy.executors import Executor, SingleThreadedExecutor
+from rclpy.experimental import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -21,6 +22,35 @@ from rclpy.signals import SignalHandlerOptions
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
+
+
+#: the environment variable choosing the executor of run_main (see :func:`make_executor`)
+EXECUTOR_ENV = 'COB_ICM_EXECUTOR'
+
+#: executor kinds: ``events`` (the default) is rclpy.experimental.EventsExecutor, whose
+#: spin_once waits for one event without rebuilding a wait set (the SingleThreadedExecutor
+#: rebuilds it on every call: most of a 20 Hz node's CPU time); ``single`` is the
+#: SingleThreadedExecutor the nodes used before (the same callbacks in the same order of
+#: arrival, only slower)
+EXECUTORS = {'events': EventsExecutor, 'single': SingleThreadedExecutor}
+
+
+def executor_kind(kind: str | None = None) -> str:
+    """Return the executor kind to use: ``kind``, else $COB_ICM_EXECUTOR, else ``events``.
+
+    Raises ValueError naming the accepted kinds for any other value.
+    """
+    if kind is None:
+        kind = os.environ.get(EXECUTOR_ENV, '').strip() or 'events'
+    if kind not in EXECUTORS:
+        raise ValueError(f'{EXECUTOR_ENV}={kind!r}: the executor must be one of '
+                         f'{", ".join(EXECUTORS)}')
+    return kind
+
+
+def make_executor(context: Context, kind: str | None = None) -> Executor:
+    """Return the executor run_main spins the nodes on (see :func:`executor_kind`)."""
+    return EXECUTORS[executor_kind(kind)](context=context)
 
 
 class StartupError(Exception):
@@ -59,7 +89,12 @@ def run_main(prog: str, args: Sequence[str] | None,
              make_nodes: Callable[[Context], Iterable[Node]],
              *, done: Callable[[], bool] | None = None,
              poll: Callable[[], None] | None = None) -> int:
-    """Run nodes on one SingleThreadedExecutor until Ctrl-C, SIGTERM or ``done()``.
+    """Run nodes on one executor until Ctrl-C, SIGTERM or ``done()``.
+
+    The executor is rclpy's EventsExecutor unless $COB_ICM_EXECUTOR says ``single``
+    (SingleThreadedExecutor); see :func:`make_executor`.  Either is spun one event at a
+    time (``spin_once`` with a timeout) so that the stop flag, ``done()`` and ``poll()``
+    are looked at between two callbacks.
 
     ``args`` are the process arguments (``sys.argv`` when None, as console scripts are
     called); rclpy's own signal handlers are not installed, so that a node's ``close()``
@@ -69,6 +104,11 @@ def run_main(prog: str, args: Sequence[str] | None,
     input, say) is called between executor passes.
     """
     argv = list(sys.argv if args is None else args)
+    try:
+        kind = executor_kind()
+    except ValueError as exc:
+        print(f'{prog}: error: {exc}', file=sys.stderr)
+        return 2
     for flag, value in zip(argv, argv[1:]):
         if flag == '--params-file' and not os.access(value, os.R_OK):
             print(f'{prog}: error: cannot read parameter file {value!r}', file=sys.stderr)
@@ -98,14 +138,19 @@ def run_main(prog: str, args: Sequence[str] | None,
             prefix = f'parameter {named.group(1)}: ' if named else ''
             print(f'{prog}: error: {prefix}{text}', file=sys.stderr)
             return 1
-        executor = SingleThreadedExecutor(context=context)
+        executor = make_executor(context, kind)
         for node in nodes:
             executor.add_node(node)
         timeout = 0.1 if poll is None else 0.02
-        while context.ok() and not stop.requested and not (done is not None and done()):
-            executor.spin_once(timeout_sec=timeout)
-            if poll is not None:
-                poll()
+        spin_once = executor.spin_once
+        if poll is None and done is None:
+            while not stop.requested and context.ok():
+                spin_once(timeout_sec=timeout)
+        else:
+            while context.ok() and not stop.requested and not (done is not None and done()):
+                spin_once(timeout_sec=timeout)
+                if poll is not None:
+                    poll()
     except KeyboardInterrupt:
         status = 0
     finally:
