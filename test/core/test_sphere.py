@@ -31,6 +31,10 @@ def _check_limits(cfg: BaseConfig, commands) -> None:
     # each segment ends where the next begins: the accelerations are the real rate changes
     assert np.allclose(steer[:-1] + steer_acc[:-1] * DT, steer[1:], atol=1e-9)
     assert np.allclose(drive[:-1] + drive_acc[:-1] * DT, drive[1:], atol=1e-9)
+    # and in angle: a plant that follows each segment never sees a jump it must clip
+    angle = np.array([c.steer_angle for c in commands])
+    assert np.allclose(angle[:-1] + (steer[:-1] + 0.5 * steer_acc[:-1] * DT) * DT, angle[1:],
+                       atol=1e-9)
 
 
 def _drive(base: BaseConfig, sequence, start: WheelState | None = None, timeout_at=None):

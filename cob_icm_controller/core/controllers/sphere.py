@@ -63,9 +63,10 @@ def _basis(n):
     return out
 
 
-def _largest_step(lo, hi, base, step):
+def _largest_step(lo, hi, base, step, smallest=False):
     """Return the largest lambda in [0, 1] with lo <= base + lambda step <= hi (all rows).
 
+    With ``smallest`` the smallest such lambda instead.
     If no lambda satisfies every row, the one with the smallest worst violation is
     returned.  The second value says whether the answer is feasible.
     """
@@ -78,12 +79,29 @@ def _largest_step(lo, hi, base, step):
     still_ok = moving | ((base >= lo - 1e-12) & (base <= hi + 1e-12))
     lam_lo, lam_hi = max(0.0, float(lower.max())), min(1.0, float(upper.min()))
     if still_ok.all() and lam_lo <= lam_hi:
-        return lam_hi, True
+        return (lam_lo if smallest else lam_hi), True
     candidates = np.concatenate([[0.0, 1.0], np.clip(lower[moving], 0, 1),
                                  np.clip(upper[moving], 0, 1)])
     values = base[None, :] + candidates[:, None] * step[None, :]
     violation = np.maximum(lo - values, values - hi).max(axis=1)
     return float(candidates[int(np.argmin(violation))]), False
+
+
+#: each segment's end rates are this blend of "land on the new ICM's steering angles
+#: exactly" and "the rates of the ICM's motion there": landing exactly leaves the rates no
+#: freedom (an error in them alternates from cycle to cycle for ever), the rates alone let
+#: the angles drift; half of each removes an angle or rate error within two cycles
+LANDING_BLEND = 0.5
+
+
+def _least_squares(a, b):
+    """Return the x (2,) minimising |a x - b| for a (M, 2); zero if a is degenerate."""
+    m00, m01, m11 = float(a[:, 0] @ a[:, 0]), float(a[:, 0] @ a[:, 1]), float(a[:, 1] @ a[:, 1])
+    r0, r1 = float(a[:, 0] @ b), float(a[:, 1] @ b)
+    det = m00 * m11 - m01 * m01
+    if abs(det) <= 1e-12 * max(1.0, m00 * m11):
+        return np.zeros(2)
+    return np.array([m11 * r0 - m01 * r1, m00 * r1 - m01 * r0]) / det
 
 
 class SphereController(Controller):
@@ -254,37 +272,56 @@ class SphereController(Controller):
         return self._track_step(*self._choice)
 
     def _track_step(self, rho_t, n_t) -> WheelCommand:
-        """One cycle of normal tracking."""
-        dt = self.dt
-        n = self.n
-        # the next ICM: trapezoid over the segment, the new velocity predicted from the
-        # last change; where the plan then differs from the prediction (a new target, an
-        # obstacle), plan once more from where the trapezoid really ends, so that the
-        # steering angles the segments reach are the ones the ICM needs
-        n_dot_pred = 2.0 * self.n_dot - self.n_dot_prev
-        n_next = _exp(n, 0.5 * (self.n_dot + n_dot_pred), dt)
-        plan = self._plan(n_next, rho_t, n_t)
-        n_true = _exp(n, 0.5 * (self.n_dot + plan[0]), dt)
-        if float(n_true @ n_next) < math.cos(2e-3):
-            n_next = n_true
-            plan = self._plan(n_next, rho_t, n_t)
-        n_dot_new, rho_new, psi_new, w_s_new, w_d_new = plan
-        return self._emit(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)
+        """One cycle of normal tracking.
 
-    def _plan(self, n_next, rho_t, n_t):
-        """Choose the ICM velocity and rho at n_next within every wheel limit."""
+        The segment's end is planned as a displacement of the ICM from where the present
+        motion leads (the trapezoid of the last and the predicted velocity): the steering
+        angles there are the geometric ones of the new ICM, and the steering rates are
+        what carries each wheel there on a segment of constant acceleration, so that the
+        next segment starts exactly where this one ends, in angle and in rate.
+        """
+        dt = self.dt
+        # predicted with the present velocity (a predictor extrapolating the last change
+        # would leave the field's attraction an undamped mode at k_att dt = 0.5)
+        n_pred = _exp(self.n, self.n_dot, dt)
+        plan = self._plan(n_pred, self.n_dot, rho_t, n_t)
+        n_true = _exp(self.n, 0.5 * (self.n_dot + plan[1]), dt)
+        if float(n_true @ n_pred) < math.cos(2e-3):
+            # the field was asked at the wrong place: ask it where the ICM will be
+            plan = self._plan(n_true, plan[1], rho_t, n_t)
+        return self._emit(*plan)
+
+    def _geometry(self, n):
+        """Return (ux, uy, qb, basis, psi, sign, g, gb) of the ICM n (see :meth:`_plan`)."""
+        model = self.model
+        basis = _basis(n)
+        ux, uy, q, w = self._wheel_terms(n)
+        qb = q @ basis                                    # steer rates per tangent coords
+        psi, sign = self._steer_angles(ux, uy)
+        g = (sign * np.hypot(ux, uy) - model.d_w * n[2] / model.d_max) / model.r
+        # drive-rate change per unit rho and ICM velocity
+        gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
+        return qb, basis, psi, g, gb
+
+    def _trapezoid_rates(self, psi_new):
+        """Return the end rates of constant-acceleration segments from psi to psi_new."""
+        return 2.0 * (psi_new - self.psi) / self.dt - self.w_s
+
+    def _plan(self, n_pred, y_pred, rho_t, n_t):
+        """Choose the next ICM and rho within every wheel limit.
+
+        The unknown is the ICM's displacement ``z`` (tangent coordinates at ``n_pred``);
+        the steering rates it needs are, to first order, ``w_0 + (2 / dt) Q z`` and the
+        ICM's velocity at the end ``y_pred + (2 / dt) z``.  The largest step from "keep the
+        wheels' rates" towards "what the field asks" within the linearised limits is
+        taken, then checked exactly at the new ICM and shortened if the linearisation
+        was optimistic.
+        """
         dt = self.dt
         model = self.model
-        basis = _basis(n_next)
-        ux, uy, q, w = self._wheel_terms(n_next)
-        qb = q @ basis                                    # steer rates per tangent coords
-        psi_new, sign = self._steer_angles(ux, uy)
-        g = (sign * np.hypot(ux, uy) - model.d_w * n_next[2] / model.d_max) / model.r
-        # drive-rate change per unit rho and ICM velocity, over the next cycle
-        gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
+        qb, basis, psi_pred, g, gb = self._geometry(n_pred)
         turn = self.gains.turn_share * self.d_acc
-        # what the field asks, and what keeps the wheels' rates (least squares)
-        v_field = self._field(n_next, n_t)
+        v_field = self._field(n_pred, n_t)
         y_d = basis.T @ v_field
         if self.rho * rho_t < 0.0:
             # a drive reversal: rho passes through zero first and the ICM waits, so that
@@ -295,52 +332,78 @@ class SphereController(Controller):
         need = float(np.max(np.abs(gb @ y_d)))
         if need * abs(rho_t) > turn:
             rho_t = math.copysign(turn / need, rho_t)
-        m = qb.T @ qb                                     # 2x2 normal equations
-        det = m[0, 0] * m[1, 1] - m[0, 1] * m[1, 0]
-        r = qb.T @ self.w_s
-        y_0 = (np.array([m[1, 1] * r[0] - m[0, 1] * r[1], m[0, 0] * r[1] - m[1, 0] * r[0]])
-               / det if abs(det) > 1e-12 else np.zeros(2))
+        k = 2.0 / dt
+        a = k * qb                                         # steer rates per displacement
+        yb_pred = basis.T @ y_pred
+        c = LANDING_BLEND
+        w_0 = (1.0 - c) * self._trapezoid_rates(psi_pred) + c * (qb @ yb_pred)
+        z_0 = _least_squares(a, self.w_s - w_0)           # keep the wheels' rates
+        z_d = 0.5 * dt * (y_d - yb_pred)                  # the field's velocity at the end
         s_lo = np.maximum(-self.s_max, self.w_s - self.s_acc * dt)
         s_hi = np.minimum(self.s_max, self.w_s + self.s_acc * dt)
         d_lo = np.maximum(-self.d_max_rate, self.w_d - self.d_acc * dt)
         d_hi = np.minimum(self.d_max_rate, self.w_d + self.d_acc * dt)
         rho = self.rho
-        # 1. the ICM velocity, rho held
-        base_s, step_s = qb @ y_0, qb @ (y_d - y_0)
-        base_t, step_t = rho * (gb @ y_0), rho * (gb @ (y_d - y_0))
-        lam, ok = _largest_step(np.concatenate([s_lo, d_lo, np.full(model.n, -turn)]),
-                                np.concatenate([s_hi, d_hi, np.full(model.n, turn)]),
+        # 1. the ICM displacement, rho held
+        base_s, step_s = w_0 + a @ z_0, a @ (z_d - z_0)
+        base_t = rho * (gb @ (yb_pred + k * z_0))
+        step_t = rho * (gb @ (k * (z_d - z_0)))
+        lo = np.concatenate([s_lo, d_lo, np.full(model.n, -turn)])
+        hi = np.concatenate([s_hi, d_hi, np.full(model.n, turn)])
+        lam, ok = _largest_step(lo, hi,
                                 np.concatenate([base_s, rho * g + self.h * base_s, base_t]),
                                 np.concatenate([step_s, self.h * step_s, step_t]))
         if not ok:
             self.infeasible_cycles += 1
-        y = y_0 + lam * (y_d - y_0)
-        w_s_new = qb @ y
+        # exactly at the new ICM: shorten the step until the true rates fit
+        exact_lo = np.concatenate([s_lo, d_lo]) - 1e-12
+        exact_hi = np.concatenate([s_hi, d_hi]) + 1e-12
+        for _ in range(8):
+            z = z_0 + lam * (z_d - z_0)
+            n_next = _exp(n_pred, basis @ z, 1.0)
+            qb_n, basis_n, psi_geo, g_n, _ = self._geometry(n_next)
+            n_dot_new = basis @ (yb_pred + k * z)
+            n_dot_new -= float(n_dot_new @ n_next) * n_next     # tangent at n_next
+            w_s_new = ((1.0 - c) * self._trapezoid_rates(psi_geo)
+                       + c * (qb_n @ (basis_n.T @ n_dot_new)))
+            rates = np.concatenate([w_s_new, rho * g_n + self.h * w_s_new])
+            if np.all(rates >= exact_lo) and np.all(rates <= exact_hi):
+                break
+            lam *= 0.5
+        psi_new = self.psi + 0.5 * (self.w_s + w_s_new) * dt
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
         turning = min(1.0, math.sqrt(float(y_d @ y_d)) / 0.5)
         room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
-        base_d = rho * g + self.h * w_s_new
+        base_d = rho * g_n + self.h * w_s_new
         lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
-                                (rho_t - rho) * g)
+                                (rho_t - rho) * g_n)
         if ok:
             rho_new = rho + lam * (rho_t - rho)
         else:
             # rho must give way to stay within the drives: towards zero, as little as
-            # the drive accelerations allow
-            lam, _ = _largest_step(d_lo, d_hi, base_d, -rho * g)
+            # leaves the room, or if that is more than one cycle can do, as far as the
+            # drive accelerations allow
+            lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
+                                    -rho * g_n, smallest=True)
+            if not ok:
+                lam, _ = _largest_step(d_lo, d_hi, base_d, -rho * g_n)
             rho_new = rho - lam * rho
-        w_d_new = rho_new * g + self.h * w_s_new
-        return basis @ y, rho_new, psi_new, w_s_new, w_d_new
+        w_d_new = rho_new * g_n + self.h * w_s_new
+        return n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new
 
     def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new) -> WheelCommand:
         """Command the segment from the plan's current wheel state to the new one."""
         dt = self.dt
         # limits hold for every command, whatever the planning achieved
-        w_s_new, w_d_new, clipped = self._clip(w_s_new, w_d_new)
+        w_s_clipped, w_d_new, clipped = self._clip(w_s_new, w_d_new)
         if clipped:
             self.clipped_cycles += 1
+            if np.any(w_s_clipped != w_s_new):
+                # the segment must still end where the next begins
+                w_s_new = w_s_clipped
+                psi_new = self.psi + 0.5 * (self.w_s + w_s_new) * dt
         cmd = WheelCommand(self.psi.copy(), self.w_s.copy(), (w_s_new - self.w_s) / dt,
                            self.drive_angle.copy(), self.w_d.copy(), (w_d_new - self.w_d) / dt)
         self.drive_angle = self.drive_angle + 0.5 * (self.w_d + w_d_new) * dt
@@ -372,6 +435,16 @@ class SphereController(Controller):
         goal, _ = self._steer_angles(ux, uy)
         psi_next, w_s_new, w_d_new, done = align_step(
             self.model, self.dt, self.psi, self.w_s, self.w_d, goal, self.gains.margin)
+        if done:
+            # the last segment lands on the goal exactly (the next begins there): its end
+            # rates are what that takes, small, and tracking starts from them
+            dt = self.dt
+            w_end = self._trapezoid_rates(goal)
+            w_s_new = np.clip(w_end, self.w_s - self.s_acc * dt, self.w_s + self.s_acc * dt)
+            w_d_new = np.clip(self.h * w_s_new, self.w_d - self.d_acc * dt,
+                              self.w_d + self.d_acc * dt)
+            done = bool(np.all(w_s_new == w_end) and np.all(w_d_new == self.h * w_s_new))
+            psi_next = goal if done else self.psi + 0.5 * (self.w_s + w_s_new) * dt
         if done:
             self.aligning = False
         return self._emit(self.n, np.zeros(3), 0.0, psi_next, w_s_new, w_d_new)
