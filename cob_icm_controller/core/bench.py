@@ -7,8 +7,11 @@ import os
 import sys
 import time
 
+import numpy as np
+
 from .config import load_all
 from .controllers import CONTROLLERS
+from .metrics import target_settle_times
 from .scenarios import STANDARD, make_scenario
 from .sim import simulate
 
@@ -17,12 +20,14 @@ COLUMNS = (('layout', '{}'), ('scenario', '{}'), ('controller', '{}'),
            ('max_steer_rate', '{:.2f}'), ('p99_steer_rate', '{:.2f}'),
            ('min_icm_wheel_distance', '{:.3f}'), ('max_slip', '{:.4f}'),
            ('rms_slip', '{:.4f}'), ('mean_settle_time', '{:.3f}'),
-           ('unsettled_targets', '{:d}'), ('rms_twist_error', '{:.3f}'),
+           ('unsettled_targets', '{:d}'), ('paired_settle_ratio', '{:.2f}'),
+           ('paired_settle_targets', '{:d}'), ('rms_twist_error', '{:.3f}'),
            ('plant_clipped_steps', '{:d}'), ('wall_time', '{:.1f}'))
 HEADERS = {'steer_rate_violations': 'steer_viol', 'drive_rate_violations': 'drive_viol',
            'max_steer_rate': 'max_wS', 'p99_steer_rate': 'p99_wS',
            'min_icm_wheel_distance': 'min_icm_d', 'mean_settle_time': 'settle_s',
-           'unsettled_targets': 'unsettled', 'rms_twist_error': 'rms_err',
+           'unsettled_targets': 'unsettled', 'paired_settle_ratio': 'pair_vs_paper',
+           'paired_settle_targets': 'pair_n', 'rms_twist_error': 'rms_err',
            'plant_clipped_steps': 'clipped', 'wall_time': 'wall_s'}
 
 
@@ -34,7 +39,38 @@ def _job(job):
                       plant_config=plant_cfg, rate_hz=float(params.get('rate_hz', 20.0)))
     metrics = dict(result.metrics)
     metrics['layout'] = layout
-    return metrics
+    log = result.log
+    dt = float(log.t[1] - log.t[0]) if len(log.t) > 1 else 1.0 / float(params.get('rate_hz', 20))
+    settle = target_settle_times(result.model, t_actual=log.t + dt,
+                                 steer_angle=log.steer_angle, steer_rate=log.steer_rate,
+                                 drive_rate=log.drive_rate, target_limited=log.target_limited,
+                                 target_index=log.target_index, target_times=scenario.times)
+    return metrics, settle
+
+
+def pair_with_paper(rows: list[dict], settles: list) -> None:
+    """Add the like-with-like settle comparison against ``paper`` to each other row.
+
+    ``mean_settle_time`` averages over the targets a controller settled, so a controller
+    that settles more (and harder) targets can show a longer mean.  Over the targets both
+    it and ``paper`` settled in the same run: ``paired_settle_ratio`` = its mean settle
+    time there / paper's, ``paired_settle_targets`` = how many such targets there were,
+    ``paired_settle_time`` and ``paired_settle_time_paper`` the two means.
+    """
+    paper = {(r['layout'], r['scenario']): s for r, s in zip(rows, settles)
+             if r['controller'] == 'paper'}
+    for row, mine in zip(rows, settles):
+        ref = paper.get((row['layout'], row['scenario']))
+        if ref is None or row['controller'] == 'paper' or len(ref) != len(mine):
+            continue
+        both = np.isfinite(ref) & np.isfinite(mine)
+        row['paired_settle_targets'] = int(both.sum())
+        if both.any():
+            row['paired_settle_time'] = float(mine[both].mean())
+            row['paired_settle_time_paper'] = float(ref[both].mean())
+            row['paired_settle_ratio'] = (row['paired_settle_time']
+                                          / row['paired_settle_time_paper']
+                                          if row['paired_settle_time_paper'] > 0 else None)
 
 
 def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
@@ -48,6 +84,7 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
         load_all(layout)                         # fail early on a bad layout name
     jobs = jobs or min(len(grid), os.cpu_count() or 1)
     results = [None] * len(grid)
+    settles = [None] * len(grid)
     t0 = time.perf_counter()
     # the long random runs first, so that both cores stay busy to the end
     order = sorted(range(len(grid)), key=lambda i: not grid[i][1].startswith('random'))
@@ -56,13 +93,14 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
         done = 0
         for future in as_completed(futures):
             i = futures[future]
-            results[i] = future.result()
+            results[i], settles[i] = future.result()
             done += 1
             if progress:
                 print(f'\rbench: {done}/{len(grid)} runs, {time.perf_counter() - t0:5.0f} s',
                       end='' if sys.stderr.isatty() else '\n', file=sys.stderr, flush=True)
     if progress and sys.stderr.isatty():
         print(file=sys.stderr)
+    pair_with_paper(results, settles)
     return results
 
 

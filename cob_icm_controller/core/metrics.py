@@ -46,6 +46,41 @@ def settle_times(t_actual, times, index, error, tolerance, already=None):
     return settle, counted
 
 
+def _settle(model, twist, t_actual, target_limited, target_index, target_times,
+            initial_twist):
+    """Return (settle, counted, error): per-target settle times and the twist error."""
+    d_max = model.d_max
+    target_twist = icm_to_twist(target_limited[:, 0], target_limited[:, 1],
+                                target_limited[:, 2], d_max)
+    error = twist_norm(twist - target_twist, d_max)
+    tolerance = np.maximum(0.05 * target_limited[:, 0], SETTLE_FLOOR)
+    # a target the base already met when it began (the rest it starts from, say) is no
+    # new target: it would count as settled at the first sample
+    before = np.vstack([np.zeros((1, 3)) if initial_twist is None
+                        else np.asarray(initial_twist, dtype=float)[None, :], twist[:-1]])
+    first = np.searchsorted(target_index, np.arange(len(target_times)), side='left')
+    first = np.minimum(first, max(len(target_index) - 1, 0))
+    already = (twist_norm(before[first] - target_twist[first], d_max)
+               <= tolerance[first]) if len(target_index) else None
+    settle, counted = settle_times(t_actual, target_times, target_index, error, tolerance,
+                                   already)
+    return settle, counted, error
+
+
+def target_settle_times(model: BaseModel, *, t_actual, steer_angle, steer_rate, drive_rate,
+                        target_limited, target_index, target_times,
+                        initial_twist=None) -> np.ndarray:
+    """Return each target's settle time (s) as ``mean_settle_time`` counts it, else NaN.
+
+    NaN for a target that did not settle and for one that does not count (met already
+    when it began, or without a sample); lets two runs be compared target by target.
+    """
+    twist, _ = model.forward(steer_angle, steer_rate, drive_rate)
+    settle, counted, _ = _settle(model, twist, t_actual, target_limited, target_index,
+                                 target_times, initial_twist)
+    return np.where(counted, settle, np.nan)
+
+
 def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cmd,
                     steer_angle, steer_rate, drive_rate, target_limited, target_index,
                     target_times, initial_twist=None) -> dict:
@@ -59,20 +94,8 @@ def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cm
     drive_abs = np.abs(np.asarray(drive_rate_cmd))
     eps = 1e-9
     twist, slip = model.forward(steer_angle, steer_rate, drive_rate)
-    target_twist = icm_to_twist(target_limited[:, 0], target_limited[:, 1],
-                                target_limited[:, 2], d_max)
-    error = twist_norm(twist - target_twist, d_max)
-    tolerance = np.maximum(0.05 * target_limited[:, 0], SETTLE_FLOOR)
-    # a target the base already met when it began (the rest it starts from, say) is no
-    # new target: it would count as settled at the first sample
-    before = np.vstack([np.zeros((1, 3)) if initial_twist is None
-                        else np.asarray(initial_twist, dtype=float)[None, :], twist[:-1]])
-    first = np.searchsorted(target_index, np.arange(len(target_times)), side='left')
-    first = np.minimum(first, max(len(target_index) - 1, 0))
-    already = (twist_norm(before[first] - target_twist[first], d_max)
-               <= tolerance[first]) if len(target_index) else None
-    settle, present = settle_times(t_actual, target_times, target_index, error, tolerance,
-                                   already)
+    settle, present, error = _settle(model, twist, t_actual, target_limited, target_index,
+                                     target_times, initial_twist)
     rho_actual = twist_norm(twist, d_max)
     moving = rho_actual > 0.01 * cfg.max_wheel_speed
     distance = model.icm_axis_distance(twist).min(axis=-1)
