@@ -110,40 +110,42 @@ class WheelModulePlant:
         """Integrate ``duration`` seconds and return the wheel states at the end.
 
         The integration steps are scheduled first (step length, the segment in force and
-        its age), then each motor is integrated through them in turn: the motors do not
-        interact within a step, so this is the step-by-step integration reordered.
+        its age), then each motor is integrated through all of them in turn: the motors do
+        not interact within a step, so this is the step-by-step integration reordered, with
+        the same arithmetic per motor and step.
         """
-        end = self.time + duration
+        t = self.time
+        end = t + duration
         step = self.config.step
         timeout = self.config.command_timeout
         last_command = self._last_command_time
         pending = self._pending
-        t = self.time
-        run, run_active = [], None      # steps of one segment: (h, tau0, tau1) or h
+        active, since = self._active, self._active_since
+        runs = []                       # [segment or None (braking), [(h, tau0, tau1)]]
+        run_active = False
         while t < end - 1e-12:
             while pending and pending[0][0] <= t + 1e-12:
-                _, self._active = pending.popleft()
-                self._active_since = t
-            t_next = min(end, t + step)
+                _, active = pending.popleft()
+                since = t
+            t_next = t + step
+            if end < t_next:
+                t_next = end
             if pending and pending[0][0] < t_next - 1e-12:
                 t_next = pending[0][0]
             h = t_next - t
             if h > 0.0:
-                active = self._active
-                if active is None or t - last_command > timeout:
-                    active = None
-                    entry = h
-                else:
-                    tau0 = t - self._active_since
-                    entry = (h, tau0, tau0 + h)
-                if run and active is not run_active:
-                    self._integrate_run(run, run_active)
+                segment = None if active is None or t - last_command > timeout else active
+                if segment is not run_active:
+                    run_active = segment
                     run = []
-                run_active = active
-                run.append(entry)
-            self.time = t = t_next
-        if run:
-            self._integrate_run(run, run_active)
+                    runs.append((segment, run))
+                tau0 = t - since
+                run.append((h, tau0, tau0 + h))
+            t = t_next
+        self.time = t
+        self._active, self._active_since = active, since
+        if runs:
+            self._integrate_runs(runs)
         return self.state
 
     def _integrate(self, h: float) -> None:
@@ -151,80 +153,107 @@ class WheelModulePlant:
         if h <= 0.0:
             return
         active = self._active
-        if active is None or self.time - self._last_command_time > self.config.command_timeout:
-            self._integrate_run([h], None)
-        else:
-            tau0 = self.time - self._active_since
-            self._integrate_run([(h, tau0, tau0 + h)], active)
+        if self.time - self._last_command_time > self.config.command_timeout:
+            active = None
+        tau0 = self.time - self._active_since
+        self._integrate_runs([(active, [(h, tau0, tau0 + h)])])
 
-    def _integrate_run(self, run: list, active) -> None:
-        """Integrate consecutive steps of one segment, motor by motor.
+    def _integrate_runs(self, runs: list) -> None:
+        """Integrate runs of steps, motor by motor: ``[(segment, [(h, tau0, tau1)])]``.
 
-        ``run`` holds ``(h, tau0, tau1)`` per step of the segment ``active`` (reference
-        times from its start), or just ``h`` per step when braking (``active`` None).
+        ``segment`` is the (angle, rate, accel) reference in force (``tau`` counts from its
+        start), or None to brake to rest.  Within a step a motor's rate moves towards its
+        demand by at most ``accel * h`` (clipped when more was needed by over 1e-9
+        relative) and never beyond its limit.
         """
         n = self.n
         rate, position = self._rate, self._position
-        rate_max, accel_max = self._rate_max, self._accel_max
-        m = len(run)
-        clipped = [False] * m
-        if active is None:
-            for i in range(2 * n):
-                # demand 0 is within the rate limit: only the acceleration limit can clip
-                a_max = accel_max[i]
-                r0, p = rate[i], position[i]
-                for j in range(m):
-                    h = run[j]
+        base = self.base
+        gain = self.config.steer_position_gain
+        tol = 1.0 + 1e-9
+        total = sum(len(run) for _, run in runs)
+        clipped = [False] * total       # per step: some motor clipped
+        for first, a_max, limit in ((0, base.max_steer_accel, base.max_steer_rate),
+                                    (n, base.max_drive_accel, base.max_drive_rate)):
+            nlimit = -limit
+            # per run: its segment and per step (h, tau0, tau1, reach, -reach, index)
+            plan = []
+            count = 0
+            for segment, run in runs:
+                steps = []
+                for h, tau0, tau1 in run:
                     reach = a_max * h
-                    change = 0.0 - r0
-                    if change > reach:
-                        if change > reach * (1.0 + 1e-9):
-                            clipped[j] = True
-                        change = reach
-                    elif change < -reach:
-                        if change < -reach * (1.0 + 1e-9):
-                            clipped[j] = True
-                        change = -reach
-                    r1 = r0 + change
-                    p += 0.5 * (r0 + r1) * h
-                    r0 = r1
-                rate[i], position[i] = r0, p
-        else:
-            ref_angle, ref_rate, ref_accel = active
-            gain = self.config.steer_position_gain
-            for i in range(2 * n):
-                limit, a_max = rate_max[i], accel_max[i]
-                rr, ra = ref_rate[i], ref_accel[i]
-                steering = i < n
-                if steering:
-                    angle0, half_ra = ref_angle[i], 0.5 * ra
+                    steps.append((h, tau0, tau1, reach, -reach, count))
+                    count += 1
+                plan.append((segment, steps))
+            steering = first == 0
+            for i in range(first, first + n):
                 r0, p = rate[i], position[i]
-                for j in range(m):
-                    h, tau0, tau1 = run[j]
-                    demand = rr + ra * tau1
-                    if steering:           # track the reference angle
-                        demand += gain * (angle0 + (rr + half_ra * tau0) * tau0 - p)
-                    if demand > limit:
-                        demand = limit
-                        clipped[j] = True
-                    elif demand < -limit:
-                        demand = -limit
-                        clipped[j] = True
-                    reach = a_max * h
-                    change = demand - r0
-                    if change > reach:
-                        if change > reach * (1.0 + 1e-9):
+                for segment, steps in plan:
+                    if segment is None:
+                        # braking: demand 0 is within the rate limit, only the accel clips
+                        for h, tau0, tau1, reach, nreach, j in steps:
+                            change = 0.0 - r0
+                            if change > reach:
+                                if change > reach * tol:
+                                    clipped[j] = True
+                                change = reach
+                            elif change < nreach:
+                                if change < nreach * tol:
+                                    clipped[j] = True
+                                change = nreach
+                            r1 = r0 + change
+                            p += 0.5 * (r0 + r1) * h
+                            r0 = r1
+                        continue
+                    ref_angle, ref_rate, ref_accel = segment
+                    rr, ra = ref_rate[i], ref_accel[i]
+                    if steering:        # track the reference angle
+                        angle0, half_ra = ref_angle[i], 0.5 * ra
+                        for h, tau0, tau1, reach, nreach, j in steps:
+                            demand = rr + ra * tau1 + gain * (
+                                angle0 + (rr + half_ra * tau0) * tau0 - p)
+                            if demand > limit:
+                                demand = limit
+                                clipped[j] = True
+                            elif demand < nlimit:
+                                demand = nlimit
+                                clipped[j] = True
+                            change = demand - r0
+                            if change > reach:
+                                if change > reach * tol:
+                                    clipped[j] = True
+                                change = reach
+                            elif change < nreach:
+                                if change < nreach * tol:
+                                    clipped[j] = True
+                                change = nreach
+                            r1 = r0 + change
+                            p += 0.5 * (r0 + r1) * h
+                            r0 = r1
+                        continue
+                    for h, tau0, tau1, reach, nreach, j in steps:
+                        demand = rr + ra * tau1
+                        if demand > limit:
+                            demand = limit
                             clipped[j] = True
-                        change = reach
-                    elif change < -reach:
-                        if change < -reach * (1.0 + 1e-9):
+                        elif demand < nlimit:
+                            demand = nlimit
                             clipped[j] = True
-                        change = -reach
-                    r1 = r0 + change
-                    p += 0.5 * (r0 + r1) * h
-                    r0 = r1
+                        change = demand - r0
+                        if change > reach:
+                            if change > reach * tol:
+                                clipped[j] = True
+                            change = reach
+                        elif change < nreach:
+                            if change < nreach * tol:
+                                clipped[j] = True
+                            change = nreach
+                        r1 = r0 + change
+                        p += 0.5 * (r0 + r1) * h
+                        r0 = r1
                 rate[i], position[i] = r0, p
-        self.steps += m
+        self.steps += count
         self.clipped_steps += sum(clipped)
 
 

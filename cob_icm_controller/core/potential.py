@@ -131,24 +131,34 @@ def repulsive_force_scalar(phi: float, theta: float, singular, gains: PotentialG
     """Return :func:`repulsive_force` at one ICM (phi, theta) as two floats.
 
     ``singular`` is a sequence of (phi, theta) pairs of floats (``points.tolist()``).
+    Points clearly outside r_0 (r_IS^2 above r_0^2 (1 + 1e-6), far beyond rounding) push
+    with exactly zero, so they add nothing to the sums and are not evaluated further.
     """
     a, b = gains.a, gains.b
     eta, inv_r0 = gains.eta, 1.0 / gains.r_0
+    far2 = gains.r_0 * gains.r_0 * (1.0 + 1e-6)
     pi, two_pi, sqrt = math.pi, TWO_PI, math.sqrt
-    f_phi, f_theta = [], []
-    for s_phi, s_theta in singular:
+    f_phi = f_theta = None
+    for k, (s_phi, s_theta) in enumerate(singular):
         dphi = (phi - s_phi + pi) % two_pi - pi
         dtheta = theta - s_theta
         p, q = dphi / a, dtheta / b
-        r = sqrt(p * p + q * q)
+        r2 = p * p + q * q
+        if r2 > far2:
+            continue
+        r = sqrt(r2)
         if not r > 1e-9:        # np.maximum(r, 1e-9), nan included
             r = 1e-9 if r == r else r
         scale = eta * (1.0 / r - inv_r0)
-        if not scale >= 0.0:
+        if not scale >= 0.0:    # np.maximum(scale, 0.0)
             scale = 0.0 if scale == scale else scale
         scale = scale / (r * r * r)
-        f_phi.append(scale * dphi)
-        f_theta.append(scale * dtheta)
+        if f_phi is None:
+            f_phi, f_theta = [0.0] * len(singular), [0.0] * len(singular)
+        f_phi[k] = scale * dphi
+        f_theta[k] = scale * dtheta
+    if f_phi is None:
+        return 0.0, 0.0
     return pairwise_sum(f_phi) / a ** 2, pairwise_sum(f_theta) / b ** 2
 
 

@@ -82,28 +82,44 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     next_report = wall0 + 2.0
     state = plant.state
     initial_twist = model.forward(state.steer_angle, state.steer_rate, state.drive_rate)[0]
-    # the loop with its lookups hoisted: at ~100 us per cycle the bookkeeping counts
+    # the per-cycle rows are kept as references and copied into the log arrays a block at a
+    # time (one numpy call per block instead of one per row); only for controllers that
+    # promise fresh arrays every cycle (``fresh_outputs``), others are copied at once
+    block = 512 if getattr(ctrl, 'fresh_outputs', False) else 1
     step, command, advance = ctrl.step, plant.command, plant.advance
-    steer_angle_cmd, steer_rate_cmd, drive_rate_cmd = (
-        out['steer_angle_cmd'], out['steer_rate_cmd'], out['drive_rate_cmd'])
-    steer_angle_out, steer_rate_out, drive_rate_out = (
-        out['steer_angle'], out['steer_rate'], out['drive_rate'])
-    error_out, force_out, velocity_out = debug['error'], debug['force'], debug['velocity']
+    names = ('steer_angle_cmd', 'steer_rate_cmd', 'drive_rate_cmd',
+             'steer_angle', 'steer_rate', 'drive_rate')
+    logs = [out[name] for name in names] + [icm] + [debug[name] for name in debug]
+    rows = [[] for _ in logs]
+    (a_cmd, r_cmd, d_cmd, a_state, r_state, d_state, icm_rows, error_rows, force_rows,
+     velocity_rows) = rows
+    start = 0
+
+    def flush(stop):
+        if stop == start:
+            return
+        for log, refs in zip(logs, rows):
+            log[start:stop] = refs
+            refs.clear()
+
     for k in range(k_total):
         cmd = step(target[k], state)
         command(cmd)
         state = advance(dt)
-        steer_angle_cmd[k] = cmd.steer_angle
-        steer_rate_cmd[k] = cmd.steer_rate
-        drive_rate_cmd[k] = cmd.drive_rate
-        steer_angle_out[k] = state.steer_angle
-        steer_rate_out[k] = state.steer_rate
-        drive_rate_out[k] = state.drive_rate
-        icm[k] = ctrl.icm
+        a_cmd.append(cmd.steer_angle)
+        r_cmd.append(cmd.steer_rate)
+        d_cmd.append(cmd.drive_rate)
+        a_state.append(state.steer_angle)
+        r_state.append(state.steer_rate)
+        d_state.append(state.drive_rate)
+        icm_rows.append(ctrl.icm)
         info = ctrl.debug
-        error_out[k] = info['error']
-        force_out[k] = info['force']
-        velocity_out[k] = info['velocity']
+        error_rows.append(info['error'])
+        force_rows.append(info['force'])
+        velocity_rows.append(info['velocity'])
+        if len(a_cmd) == block:
+            flush(k + 1)
+            start = k + 1
         if progress and (k & 255) == 0 and time.perf_counter() > next_report:
             wall = time.perf_counter() - wall0
             tty = sys.stderr.isatty()
@@ -114,6 +130,7 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
             print('\r' + line if tty else line, end='' if tty else '\n', file=sys.stderr,
                   flush=True)
             next_report += 1.0 if tty else 10.0
+    flush(k_total)
     wall = time.perf_counter() - wall0
     if progress and wall > 2.0 and sys.stderr.isatty():
         print(file=sys.stderr)

@@ -21,6 +21,8 @@ class DirectController(Controller):
     """
 
     name = 'direct'
+    #: every step returns new arrays (command, icm, debug) and never changes them later
+    fresh_outputs = True
 
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Return the set points for one cycle towards ``target`` (rho, phi, theta)."""

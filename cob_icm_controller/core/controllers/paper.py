@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from ..angles import wrap_scalar
+from ..angles import TWO_PI, wrap_scalar
 from ..base import WheelCommand, WheelState
 from ..potential import (attractive_force, attractive_force_scalar, repulsive_force,
                          repulsive_force_scalar)
-from .common import Controller, command_from_lists, last_lists
+from .common import Controller, last_lists
 
 HALF_PI = 0.5 * np.pi
 
@@ -25,6 +25,8 @@ class PaperController(Controller):
     """
 
     name = 'paper'
+    #: every step returns new arrays (command, icm, debug) and never changes them later
+    fresh_outputs = True
 
     def __init__(self, model, config, dt) -> None:
         """Set up and cache the singular points (eq 13)."""
@@ -89,17 +91,39 @@ class PaperController(Controller):
         ux, uy, steer_rate, rho_max = model.icm_steering_lists(phi, theta, v_phi, v_theta,
                                                                xs, ys)
         rho = self.rho_control.step(rho_d, dt, rho_max)
-        steer, _ = model.steer_angles_lists(ux, uy, last_angle)                # eq 9
-        # on a steering axis eq 10 is unbounded: ask for what the angle step needs
-        isfinite = math.isfinite
-        for i, w in enumerate(steer_rate):
+        # per wheel: eq 9's steering angle (of psi and psi + pi the nearer, held where the
+        # axis does not move), eq 10's rate (on a steering axis it is unbounded: what the
+        # angle step needs), eq 11's drive rate, then Controller._command's completion
+        pi, two_pi = math.pi, TWO_PI
+        atan2, hypot, cos, sin, isfinite = math.atan2, math.hypot, math.cos, math.sin, \
+            math.isfinite
+        omega = rho * math.sin(theta) / model.d_max
+        d_w, r, coupling = model.d_w, model.r, model.coupling
+        steer, drive_rate = [], []
+        steer_accel, drive_angle, drive_accel = [], [], []
+        for i in range(model.n):
+            u, v, cur = ux[i], uy[i], last_angle[i]
+            if hypot(u, v) > 1e-9:
+                forward = (atan2(v, u) - cur + pi) % two_pi - pi
+                backward = forward + pi if forward < 0.0 else forward - pi
+                angle = cur + (backward if abs(backward) < abs(forward) else forward)
+            else:
+                angle = cur
+            w = steer_rate[i]
             if not isfinite(w):
-                steer_rate[i] = (steer[i] - last_angle[i]) / dt
-        drive_rate = model.icm_drive_rates_lists(rho, theta, ux, uy, steer, steer_rate)  # eq 11
-        cmd, lists = command_from_lists(dt, steer, steer_rate, drive_rate, last_rate,
-                                        last_drive_angle, last_drive_rate)
+                w = steer_rate[i] = (angle - cur) / dt
+            d = (rho * (cos(angle) * u + sin(angle) * v) - d_w * (omega + w)) / r + coupling * w
+            ld = last_drive_rate[i]
+            steer.append(angle)
+            drive_rate.append(d)
+            steer_accel.append((w - last_rate[i]) / dt)
+            drive_angle.append(last_drive_angle[i] + 0.5 * (d + ld) * dt)
+            drive_accel.append((d - ld) / dt)
+        array = np.array
+        cmd = WheelCommand(array(steer), array(steer_rate), array(steer_accel),
+                           array(drive_angle), array(drive_rate), array(drive_accel))
         self.last = cmd
-        self._cache_last = (cmd, lists)
+        self._cache_last = (cmd, (steer, steer_rate, drive_angle, drive_rate))
         return cmd
 
     def step_numpy(self, target, measured: WheelState | None = None) -> WheelCommand:
