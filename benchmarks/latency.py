@@ -1,11 +1,13 @@
 """End-to-end latency Twist -> wheel_commands of icm_controller, and its timer jitter.
 
 Run: cd /work/main && ./run python benchmarks/latency.py [--steps-20 N] [--steps-200 N]
+[--executor events|single]
 
-Everything runs in one process on one SingleThreadedExecutor (the one ``run_main`` uses),
-on the wall clock in real time (no simulated time), with ROS_AUTOMATIC_DISCOVERY_RANGE=OFF:
-icm_controller (config/cob3.yaml, rate_hz overridden to 20 and to 200), fake_base
-(config/cob3.yaml, 100 Hz on the node clock) and a probe node.
+Everything runs in one process on one executor of the kind ``run_main`` uses (rclpy's
+EventsExecutor unless $COB_ICM_EXECUTOR or --executor says ``single``: the
+SingleThreadedExecutor), on the wall clock in real time (no simulated time), with
+ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: icm_controller (config/cob3.yaml, rate_hz overridden to
+20 and to 200), fake_base (config/cob3.yaml, 100 Hz on the node clock) and a probe node.
 
 Latency.  The probe publishes step changes of the commanded Twist on ``cmd_vel/joy``,
 alternating v_x between 0.30 and 0.35 m/s (pure translation: phi and theta stay, only rho
@@ -52,7 +54,6 @@ import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.context import Context  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from geometry_msgs.msg import Twist  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -61,7 +62,8 @@ from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros import convert  # noqa: E402
 from cob_icm_controller.ros.controller_node import IcmControllerNode  # noqa: E402
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode  # noqa: E402
-from cob_icm_controller.ros.runtime import QOS  # noqa: E402
+from cob_icm_controller.ros.runtime import (  # noqa: E402
+    EXECUTORS, QOS, executor_kind, make_executor)
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'cob3.yaml'
 SPEEDS = (0.30, 0.35)           # m/s, alternating step targets
@@ -286,13 +288,17 @@ def main() -> None:
     parser.add_argument('--steps-200', type=int, default=1000, help='step changes at 200 Hz')
     parser.add_argument('--idle-hops', type=int, default=1000, help='idle floor hops')
     parser.add_argument('--seed', type=int, default=1)
+    parser.add_argument('--executor', choices=list(EXECUTORS), default=None,
+                        help="default: run_main's ($COB_ICM_EXECUTOR, else events)")
     args = parser.parse_args()
     rng = random.Random(args.seed)
-    print(f'load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)')
+    kind = executor_kind(args.executor)
+    print(f'load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs); '
+          f'executor: {EXECUTORS[kind].__name__} ({kind})')
 
     context = Context()
     rclpy.init(args=[], context=context)
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context, kind)
     try:
         floor_idle = ms(idle_floor(context, executor, args.idle_hops, rng))
         runs = {rate: run_rate(context, executor, rate, steps, rng)

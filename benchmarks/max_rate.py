@@ -1,10 +1,12 @@
 """Highest control rate icm_controller sustains, and its CPU share at 20 Hz.
 
 Run: cd /work/main && ./run python benchmarks/max_rate.py [--window S] [--rates 50,100,...]
+[--executor events|single]
 
 Part 1, sustained rate (in-process, wall clock, ROS_AUTOMATIC_DISCOVERY_RANGE=OFF):
 icm_controller (config/cob3.yaml with rate_hz overridden) and fake_base (config/cob3.yaml,
-100 Hz on the node clock) on one SingleThreadedExecutor, the one ``run_main`` uses.  After
+100 Hz on the node clock) on one executor of the kind ``run_main`` uses (rclpy's
+EventsExecutor unless $COB_ICM_EXECUTOR or --executor says ``single``).  After
 the controller started and 0.5 s of warm-up, for ``--window`` seconds: cycles run (timer
 callbacks), wheel_commands received by fake_base, expected = window x rate_hz, missed =
 1 - received / expected; the duration of the controller's cycle callback (a subclass times
@@ -17,13 +19,14 @@ same process and executor type, at the same rates (what rclpy alone sustains her
 Part 2, CPU share at 20 Hz, one process per node as deployed: ``icm_controller --ros-args
 --params-file config/cob3.yaml`` and ``fake_base --ros-args --params-file config/cob3.yaml``
 (the console scripts), plus an idle rclpy process (one Node with nothing on it, spun by the
-same ``run_main``) as the floor of any ROS node, on a private ROS_DOMAIN_ID with
+same ``run_main``, so on the same executor) as the floor of any ROS node, on a private
+ROS_DOMAIN_ID with
 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.  After the controller logs its start and 1 s more,
 utime + stime of each process is read from /proc/<pid>/stat over ``--cpu-window`` s (10).
 Part 3, the same in one process: controller + fake base vs fake base alone,
 time.process_time over ``--cpu-window`` s each, the difference being the controller's share;
-with the SingleThreadedExecutor (as deployed) and, for comparison, rclpy's
-rclpy.experimental.EventsExecutor (not used by the package).
+with rclpy's SingleThreadedExecutor (what the nodes used before) and
+rclpy.experimental.EventsExecutor (what ``run_main`` uses by default).
 """
 
 from __future__ import annotations
@@ -52,7 +55,8 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros.controller_node import IcmControllerNode  # noqa: E402
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode  # noqa: E402
-from cob_icm_controller.ros.runtime import QOS  # noqa: E402
+from cob_icm_controller.ros.runtime import (  # noqa: E402
+    EXECUTORS, QOS, executor_kind, make_executor)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'cob3.yaml'
@@ -90,9 +94,9 @@ def spin_until(executor, condition, timeout: float, what: str) -> None:
         executor.spin_once(timeout_sec=0.05)
 
 
-def sustained(context, rate_hz: float, window: float) -> dict:
+def sustained(context, rate_hz: float, window: float, kind: str) -> dict:
     """Run controller + fake base at ``rate_hz`` for ``window`` s; return the counts."""
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context, kind)
     ctrl = TimedController(context=context, overrides={
         **load_params(CONFIG, 'icm_controller'), 'rate_hz': float(rate_hz)})
     fake = FakeBaseNode(context=context, overrides=load_params(CONFIG, 'fake_base'))
@@ -139,9 +143,9 @@ class BareLoop(Node):
         self.received += 1
 
 
-def bare(context, rate_hz: float, window: float) -> dict:
+def bare(context, rate_hz: float, window: float, kind: str) -> dict:
     """Run the bare timer -> publisher -> subscriber loop at ``rate_hz``."""
-    executor = SingleThreadedExecutor(context=context)
+    executor = make_executor(context, kind)
     node = BareLoop(context, rate_hz)
     executor.add_node(node)
     try:
@@ -257,15 +261,20 @@ def main() -> None:
     parser.add_argument('--window', type=float, default=3.0, help='s per rate')
     parser.add_argument('--rates', default='50,100,200,300,500,1000')
     parser.add_argument('--cpu-window', type=float, default=10.0)
+    parser.add_argument('--executor', choices=list(EXECUTORS), default=None,
+                        help="default: run_main's ($COB_ICM_EXECUTOR, else events)")
     args = parser.parse_args()
     rates = [float(r) for r in args.rates.split(',')]
-    print(f'load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs)')
+    kind = executor_kind(args.executor)
+    os.environ['COB_ICM_EXECUTOR'] = kind            # the processes of part 2 too
+    print(f'load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs); '
+          f'executor: {EXECUTORS[kind].__name__} ({kind})')
 
     context = Context()
     rclpy.init(args=[], context=context)
     try:
-        results = [sustained(context, rate, args.window) for rate in rates]
-        floors = [bare(context, rate, args.window) for rate in rates]
+        results = [sustained(context, rate, args.window, kind) for rate in rates]
+        floors = [bare(context, rate, args.window, kind) for rate in rates]
         inproc = {kind.__name__: inprocess_cpu(context, args.cpu_window, kind)
                   for kind in (SingleThreadedExecutor, EventsExecutor)}
     finally:
@@ -273,8 +282,8 @@ def main() -> None:
     multi, multi_wall = multiprocess_cpu(args.cpu_window)
 
     print()
-    print(f'Sustained rate: controller + fake base (100 Hz), one executor, {args.window:g} s '
-          f'per rate')
+    print(f'Sustained rate: controller + fake base (100 Hz), one {EXECUTORS[kind].__name__}, '
+          f'{args.window:g} s per rate')
     print(f'{"rate Hz":>8}{"expected":>10}{"cycles":>8}{"received":>10}{"missed %":>10}'
           f'{"cycle med us":>14}{"cycle p99 us":>14}{"interval p99 ms":>17}'
           f'{"busy %":>8}{"proc CPU %":>12}  {"<1 % missed":>11}')

@@ -193,6 +193,7 @@ class JointFeedback:
         self.position = np.full(len(self.names), np.nan)
         self.velocity = np.zeros(len(self.names))
         self.received_ns = np.full(len(self.names), -1, dtype=np.int64)
+        self._maps: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
 
     def update(self, values: dict, now_ns: int) -> bool:
         """Take {joint: (position, velocity)}; return whether a wheel joint was in it."""
@@ -205,6 +206,33 @@ class JointFeedback:
                 self.received_ns[i] = now_ns
                 hit = True
         return hit
+
+    def update_arrays(self, names: Sequence[str], position: np.ndarray, velocity: np.ndarray,
+                      now_ns: int) -> bool:
+        """Take a message's names and values as arrays; the same as :meth:`update`.
+
+        Which message entry goes to which wheel joint is worked out once per list of names
+        (a repeated name: its last entry counts, as in a dict).
+        """
+        key = tuple(names)
+        found = self._maps.get(key)
+        if found is None:
+            pairs = {}
+            for k, name in enumerate(key):
+                i = self._index.get(name)
+                if i is not None:
+                    pairs[i] = k
+            found = (np.array(list(pairs.values()), dtype=int),
+                     np.array(list(pairs.keys()), dtype=int))
+            if len(self._maps) < 16:
+                self._maps[key] = found
+        src, dst = found
+        if not len(dst):
+            return False
+        self.position[dst] = position[src]
+        self.velocity[dst] = velocity[src]
+        self.received_ns[dst] = now_ns
+        return True
 
     @property
     def complete(self) -> bool:
@@ -307,12 +335,13 @@ class IcmControllerNode(Node):
 
     def _on_joint_states(self, msg: JointState) -> None:
         try:
-            values = convert.joint_values(msg)
+            names, position, velocity = convert.joint_arrays(msg)
         except convert.MessageError as exc:
             self.rejected_joint_states += 1
             self.get_logger().warning(f'refused {exc}', throttle_duration_sec=1.0)
             return
-        self.feedback.update(values, self.get_clock().now().nanoseconds)
+        self.feedback.update_arrays(names, position, velocity,
+                                    self.get_clock().now().nanoseconds)
 
     def _on_cycle(self) -> None:
         now_ns = self.get_clock().now().nanoseconds

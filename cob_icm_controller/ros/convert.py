@@ -7,6 +7,7 @@ its joints differently still works.  Functions that read a message raise
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Sequence
 
@@ -125,7 +126,17 @@ def trajectory_msg(cmd: WheelCommand, steer_joints: Sequence[str],
 
 def _order(names: Sequence[str], steer_joints: Sequence[str],
            drive_joints: Sequence[str], what: str) -> np.ndarray:
-    """Return the index into ``names`` of every expected joint (steer then drive)."""
+    """Return the index into ``names`` of every expected joint (steer then drive).
+
+    A driver sends the same names every time: the index of a set of names that worked is
+    remembered (read-only; a refusal is worked out, and raised, again each time).
+    """
+    return _order_of(tuple(names), tuple(steer_joints), tuple(drive_joints), what)
+
+
+@functools.lru_cache(maxsize=64)
+def _order_of(names: tuple[str, ...], steer_joints: tuple[str, ...],
+              drive_joints: tuple[str, ...], what: str) -> np.ndarray:
     expected = list(steer_joints) + list(drive_joints)
     position = {}
     for i, name in enumerate(names):
@@ -136,7 +147,9 @@ def _order(names: Sequence[str], steer_joints: Sequence[str],
     if missing:
         raise MessageError(f'{what}: joint(s) {", ".join(missing)} missing '
                            f'(got {", ".join(names) or "none"})')
-    return np.array([position[n] for n in expected], dtype=int)
+    index = np.array([position[n] for n in expected], dtype=int)
+    index.setflags(write=False)
+    return index
 
 
 def _values(values: Sequence[float], count: int, field: str, what: str,
@@ -201,6 +214,20 @@ def joint_values(msg: JointState) -> dict[str, tuple[float, float]]:
     if velocities is None:
         velocities = np.zeros(len(names))
     return {name: (float(p), float(v)) for name, p, v in zip(names, positions, velocities)}
+
+
+def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """Return (names, positions, velocities) of a JointState, checked as by joint_values.
+
+    Velocities are zeros when not given; the same MessageError as joint_values otherwise.
+    """
+    what = 'joint_states'
+    names = tuple(msg.name)
+    positions = _values(msg.position, len(names), 'position', what)
+    velocities = _values(msg.velocity, len(names), 'velocity', what, required=False)
+    if velocities is None:
+        velocities = np.zeros(len(names))
+    return names, positions, velocities
 
 
 def wheel_state(msg: JointState, steer_joints: Sequence[str],

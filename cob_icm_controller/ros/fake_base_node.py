@@ -33,10 +33,16 @@ time and then /clock.  ``real_time_factor`` > 0 calls step() from a wall-clock t
 driver (``ros.lockstep``, used by ``cob-icm demo --fast`` and the tests) builds the node with
 ``external_stepping=True`` and calls step() itself, letting the other nodes react between
 steps.
+
+Each step fills message objects built once (joint names and frame ids are set at start-up
+and when a parameter change rebuilds the plant); odom and wheel_slip are only filled and
+published while something subscribes to them (a message without a subscriber is delivered
+to nobody).  joint_states, /clock and diagnostics are published every time.
 """
 
 from __future__ import annotations
 
+import array
 from collections import deque
 import math
 
@@ -158,6 +164,7 @@ class FakeBaseNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QOS)
                           if s.publish_clock else None)
+        self._build_messages()
         self.timer = None
         if s.publish_clock:
             if not external_stepping:
@@ -240,12 +247,36 @@ class FakeBaseNode(Node):
         # trapezoid on the twist, exact arc for the mean
         self.pose = integrate_pose(self.pose, 0.5 * (twist_before + twist), dt)
 
-    def _publish(self, ns: int) -> None:
+    def _build_messages(self) -> None:
+        """Build the message objects every step fills (publishing serializes at once)."""
         s = self.settings
+        self._joint_state_msg = JointState()
+        self._joint_state_msg.name = list(s.base.steer_joints) + list(s.base.drive_joints)
+        odom = Odometry()
+        odom.header.frame_id = s.odom_frame
+        odom.child_frame_id = s.base_frame
+        self._odom_msg = odom
+        self._slip_msg = Float64()
+
+    def _publish(self, ns: int) -> None:
         self._publish_joint_states(ns)
-        self.odom_pub.publish(convert.odometry_msg(self.pose, self.twist, ns, s.odom_frame,
-                                                   s.base_frame))
-        self.slip_pub.publish(Float64(data=self.slip))
+        if self.odom_pub.get_subscription_count():
+            msg = self._odom_msg
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = divmod(int(ns), 1_000_000_000)
+            pose, twist = self.pose, self.twist
+            position = msg.pose.pose.position
+            position.x, position.y = float(pose[0]), float(pose[1])
+            q = msg.pose.pose.orientation
+            q.x, q.y, q.z, q.w = convert.yaw_quaternion(float(pose[2]))
+            body = msg.twist.twist
+            body.linear.x, body.linear.y = float(twist[0]), float(twist[1])
+            body.angular.z = float(twist[2])
+            self.odom_pub.publish(msg)
+        if self.slip_pub.get_subscription_count():
+            msg = self._slip_msg
+            msg.data = self.slip
+            self.slip_pub.publish(msg)
         if self._next_report_ns is None or ns >= self._next_report_ns or ns < (
                 self._next_report_ns - 1_000_000_000):
             self._next_report_ns = ns + 1_000_000_000
@@ -265,8 +296,13 @@ class FakeBaseNode(Node):
         if self._lost():
             self.joint_states_dropped += 1
             return
-        self.joint_states_pub.publish(convert.joint_state_msg(
-            state, s.base.steer_joints, s.base.drive_joints, stamp))
+        msg = self._joint_state_msg
+        header_stamp = msg.header.stamp
+        header_stamp.sec, header_stamp.nanosec = divmod(int(stamp), 1_000_000_000)
+        msg.position = array.array('d', state.steer_angle.tolist()
+                                   + state.drive_angle.tolist())
+        msg.velocity = array.array('d', state.steer_rate.tolist() + state.drive_rate.tolist())
+        self.joint_states_pub.publish(msg)
 
     def _publish_diagnostics(self, ns: int) -> None:
         counts = (self.commands_refused, self.commands_dropped, self.joint_states_dropped)
@@ -308,6 +344,7 @@ class FakeBaseNode(Node):
         self._late = self._late_buffer(settings, self._late)
         rebuilt = self.plant.config is settings.plant
         self.settings = settings
+        self._build_messages()
         self.get_logger().info('parameters changed' + (': plant rebuilt' if rebuilt else ''))
 
 

@@ -1,0 +1,188 @@
+"""The executors run_main can spin nodes on (runtime.make_executor): rclpy's EventsExecutor
+(the default) and the SingleThreadedExecutor ($COB_ICM_EXECUTOR=single).  With each, real
+nodes exchange messages, a parameter change rebuilds the controller's timer, the stop flag
+(SIGINT / SIGTERM) ends run_main cleanly, and the console scripts stop on a signal."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+import random
+import signal
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import Twist
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
+from std_msgs.msg import Int32
+from trajectory_msgs.msg import JointTrajectory
+
+from cob_icm_controller.ros.controller_node import IcmControllerNode
+from cob_icm_controller.ros.fake_base_node import FakeBaseNode
+from cob_icm_controller.ros.runtime import (
+    EXECUTOR_ENV, EXECUTORS, QOS, executor_kind, make_executor, run_main)
+from ros_testlib import CONFIG, Tap, cob3, wait_for
+
+BIN = Path(sys.executable).parent
+KINDS = sorted(EXECUTORS)
+
+
+def test_executor_kind_default_environment_and_refusal(monkeypatch):
+    monkeypatch.delenv(EXECUTOR_ENV, raising=False)
+    assert executor_kind() == 'events'
+    monkeypatch.setenv(EXECUTOR_ENV, 'single')
+    assert executor_kind() == 'single'
+    assert executor_kind('events') == 'events'            # an explicit kind wins
+    monkeypatch.setenv(EXECUTOR_ENV, 'bogus')
+    with pytest.raises(ValueError, match='events, single'):
+        executor_kind()
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_controller_and_fake_base_work_on_the_executor(context, kind):
+    """Twist in, wheel_commands out; a rate_hz change over the parameter service applies."""
+    executor = make_executor(context, kind)
+    ctrl = IcmControllerNode(context=context, overrides={**cob3('icm_controller'),
+                                                         'rate_hz': 50.0})
+    fake = FakeBaseNode(context=context, overrides=cob3('fake_base'))
+    tap = Tap(context, {'wheel_commands': JointTrajectory}, use_sim_time=False)
+    nodes = (ctrl, fake, tap)
+    for node in nodes:
+        executor.add_node(node)
+    drive = tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.3, 0.0, 0.0))
+    try:
+        got = tap.got['wheel_commands']
+        wait_for(executor, lambda: got and any(v > 0.1 for v in got[-1].points[0].velocities),
+                 timeout=10.0, what='a moving wheel command')
+        assert ctrl.active is not None and ctrl.active.topic == 'cmd_vel/nav'
+        client = AsyncParameterClient(tap, 'icm_controller')
+        wait_for(executor, lambda: client.services_are_ready(), timeout=10.0,
+                 what='the parameter services')
+        future = client.set_parameters([Parameter('rate_hz', value=100.0)])
+        wait_for(executor, future.done, timeout=10.0, what='set_parameters')
+        assert future.result().results[0].successful
+        assert ctrl.settings.rate_hz == 100.0
+        cycles = ctrl.cycles
+        n = len(got)
+        wait_for(executor, lambda: ctrl.cycles >= cycles + 5 and len(got) >= n + 5,
+                 timeout=10.0, what='cycles on the new timer')
+        assert ctrl.timer.timer_period_ns == 10_000_000
+    finally:
+        tap.destroy_timer(drive)
+        executor.shutdown(timeout_sec=0.1)
+        for node in nodes:
+            node.destroy_node()
+
+
+class _Pinger(Node):
+    """Publishes a counter from a timer and counts what comes back; raises a signal at n."""
+
+    def __init__(self, context, signum=None, at: int = 5) -> None:
+        super().__init__('pinger', context=context, start_parameter_services=False)
+        self.got = 0
+        self.closed = False
+        self.signum = signum
+        self.at = at
+        self.pub = self.create_publisher(Int32, 'ping', QOS)
+        self.create_subscription(Int32, 'ping', self._on_ping, QOS)
+        self.create_timer(0.01, lambda: self.pub.publish(Int32(data=self.got)))
+
+    def _on_ping(self, msg) -> None:
+        self.got += 1
+        if self.got == self.at and self.signum is not None:
+            os.kill(os.getpid(), self.signum)      # Ctrl-C / SIGTERM from inside a callback
+
+    def close(self) -> None:
+        self.closed = True
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_run_main_runs_until_done(monkeypatch, kind):
+    monkeypatch.setenv(EXECUTOR_ENV, kind)
+    made = []
+
+    def make(context):
+        made.append(_Pinger(context))
+        return made
+
+    assert run_main('pinger', [], make, done=lambda: made[0].got >= 5) == 0
+    assert made[0].got >= 5 and made[0].closed
+
+
+@pytest.mark.parametrize('kind', KINDS)
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+def test_run_main_stops_on_a_signal_and_closes_the_nodes(monkeypatch, kind, signum):
+    monkeypatch.setenv(EXECUTOR_ENV, kind)
+    made = []
+    handler = signal.getsignal(signum)
+
+    def make(context):
+        made.append(_Pinger(context, signum))
+        return made
+
+    assert run_main('pinger', [], make) == 0
+    assert made[0].got >= 5 and made[0].closed
+    assert signal.getsignal(signum) is handler              # the handler is given back
+
+
+def test_run_main_refuses_an_unknown_executor_in_one_line(monkeypatch, capsys):
+    monkeypatch.setenv(EXECUTOR_ENV, 'bogus')
+    assert run_main('pinger', [], lambda context: [_Pinger(context)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('pinger: error: COB_ICM_EXECUTOR=')
+
+
+@pytest.mark.multiprocess
+@pytest.mark.parametrize('kind', KINDS)
+def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, monkeypatch, kind):
+    """icm_controller + fake_base as processes on the executor; SIGTERM: rest, exit 0."""
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # this process too
+    env = dict(os.environ, **{EXECUTOR_ENV: kind})
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=ctx)
+    tap = Tap(ctx, {'wheel_commands': JointTrajectory, 'cmd_vel/nav': Twist},
+              use_sim_time=False)
+    executor.add_node(tap)
+    procs, logs = [], []
+    try:
+        for exe in ('icm_controller', 'fake_base'):
+            log = open(tmp_path / f'{exe}.log', 'w+')
+            logs.append(log)
+            procs.append(subprocess.Popen(
+                [str(BIN / exe), '--ros-args', '--params-file', str(CONFIG)],
+                env=env, stdout=log, stderr=log))
+        tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.3, 0.0, 0.0))
+        got = tap.got['wheel_commands']
+        wait_for(executor, lambda: got and any(v > 0.1 for v in got[-1].points[0].velocities),
+                 timeout=30.0, what='a moving wheel command from the process')
+        for proc in procs:
+            proc.send_signal(signal.SIGTERM)
+            wait_for(executor, lambda: proc.poll() is not None, 10.0, 'the process to exit')
+            assert proc.returncode == 0
+        assert list(got[-1].points[0].velocities) == [0.0] * 8      # rest was commanded
+        for log in logs:
+            log.seek(0)
+            assert 'Traceback' not in log.read()
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait(timeout=10)
+        for log in logs:
+            log.close()
+        executor.shutdown(timeout_sec=0.1)
+        tap.destroy_node()
+        rclpy.try_shutdown(context=ctx)
