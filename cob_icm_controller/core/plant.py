@@ -98,16 +98,28 @@ class WheelModulePlant:
 
     def command(self, cmd: WheelCommand) -> None:
         """Give a command now; it takes effect ``delay`` seconds later."""
-        segment = (_floats(cmd.steer_angle) + _floats(cmd.drive_angle),
-                   _floats(cmd.steer_rate) + _floats(cmd.drive_rate),
-                   _floats(cmd.steer_accel) + _floats(cmd.drive_accel))
+        self.command_values(_floats(cmd.steer_angle), _floats(cmd.steer_rate),
+                            _floats(cmd.steer_accel), _floats(cmd.drive_angle),
+                            _floats(cmd.drive_rate), _floats(cmd.drive_accel))
+
+    def command_values(self, steer_angle, steer_rate, steer_accel, drive_angle, drive_rate,
+                       drive_accel) -> None:
+        """Do :meth:`command` for a command given as six lists of N floats."""
+        segment = (list(steer_angle) + list(drive_angle), list(steer_rate) + list(drive_rate),
+                   list(steer_accel) + list(drive_accel))
         if not all(map(math.isfinite, segment[0] + segment[1] + segment[2])):
             raise ValueError('wheel command with non-finite values')
         self._pending.append((self.time + self.config.delay, segment))
         self._last_command_time = self.time
 
     def advance(self, duration: float) -> WheelState:
-        """Integrate ``duration`` seconds and return the wheel states at the end.
+        """Integrate ``duration`` seconds and return the wheel states at the end."""
+        self.advance_values(duration)
+        return self.state
+
+    def advance_values(self, duration: float) -> tuple:
+        """Do :meth:`advance`; return the states as lists (steer angle, steer rate, drive
+        angle, drive rate).
 
         The integration steps are scheduled first (step length, the segment in force and
         its age), then each motor is integrated through all of them in turn: the motors do
@@ -146,7 +158,9 @@ class WheelModulePlant:
         self._active, self._active_since = active, since
         if runs:
             self._integrate_runs(runs)
-        return self.state
+        n = self.n
+        pos, rate = self._position, self._rate
+        return pos[:n], rate[:n], pos[n:], rate[n:]
 
     def _integrate(self, h: float) -> None:
         """Integrate one step of ``h`` seconds from the current time (no schedule)."""

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+import struct
 import sys
 import time
 
@@ -82,44 +83,37 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     next_report = wall0 + 2.0
     state = plant.state
     initial_twist = model.forward(state.steer_angle, state.steer_rate, state.drive_rate)[0]
-    # the per-cycle rows are kept as references and copied into the log arrays a block at a
-    # time (one numpy call per block instead of one per row); only for controllers that
-    # promise fresh arrays every cycle (``fresh_outputs``), others are copied at once
-    block = 512 if getattr(ctrl, 'fresh_outputs', False) else 1
+    # controllers with a list fast path (paper, direct) run without numpy in the loop: each
+    # cycle's log row is packed into one byte buffer, turned into the log arrays at the end
+    fast = hasattr(ctrl, 'step_lists') and hasattr(plant, 'advance_values')
     step, command, advance = ctrl.step, plant.command, plant.advance
-    names = ('steer_angle_cmd', 'steer_rate_cmd', 'drive_rate_cmd',
-             'steer_angle', 'steer_rate', 'drive_rate')
-    logs = [out[name] for name in names] + [icm] + [debug[name] for name in debug]
-    rows = [[] for _ in logs]
-    (a_cmd, r_cmd, d_cmd, a_state, r_state, d_state, icm_rows, error_rows, force_rows,
-     velocity_rows) = rows
-    start = 0
-
-    def flush(stop):
-        if stop == start:
-            return
-        for log, refs in zip(logs, rows):
-            log[start:stop] = refs
-            refs.clear()
-
+    if fast:
+        step_lists, command_values, advance_values = (ctrl.step_lists, plant.command_values,
+                                                      plant.advance_values)
+        icm_values, debug_values = ctrl.icm_values, ctrl.debug_values
+        width = 6 * n + 3 + 6
+        pack = struct.Struct(f'{width}d').pack
+        packed = bytearray()
     for k in range(k_total):
-        cmd = step(target[k], state)
-        command(cmd)
-        state = advance(dt)
-        a_cmd.append(cmd.steer_angle)
-        r_cmd.append(cmd.steer_rate)
-        d_cmd.append(cmd.drive_rate)
-        a_state.append(state.steer_angle)
-        r_state.append(state.steer_rate)
-        d_state.append(state.drive_rate)
-        icm_rows.append(ctrl.icm)
-        info = ctrl.debug
-        error_rows.append(info['error'])
-        force_rows.append(info['force'])
-        velocity_rows.append(info['velocity'])
-        if len(a_cmd) == block:
-            flush(k + 1)
-            start = k + 1
+        if fast:
+            values = step_lists(target[k])
+            command_values(*values)
+            p_angle, p_rate, _, p_drive_rate = advance_values(dt)
+            packed += pack(*values[0], *values[1], *values[4], *p_angle, *p_rate,
+                           *p_drive_rate, *icm_values(), *debug_values())
+        else:
+            cmd = step(target[k], state)
+            command(cmd)
+            state = advance(dt)
+            out['steer_angle_cmd'][k] = cmd.steer_angle
+            out['steer_rate_cmd'][k] = cmd.steer_rate
+            out['drive_rate_cmd'][k] = cmd.drive_rate
+            out['steer_angle'][k] = state.steer_angle
+            out['steer_rate'][k] = state.steer_rate
+            out['drive_rate'][k] = state.drive_rate
+            icm[k] = ctrl.icm
+            for name in debug:
+                debug[name][k] = ctrl.debug[name]
         if progress and (k & 255) == 0 and time.perf_counter() > next_report:
             wall = time.perf_counter() - wall0
             tty = sys.stderr.isatty()
@@ -130,7 +124,19 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
             print('\r' + line if tty else line, end='' if tty else '\n', file=sys.stderr,
                   flush=True)
             next_report += 1.0 if tty else 10.0
-    flush(k_total)
+    if fast:
+        rows = np.frombuffer(bytes(packed), dtype=float).reshape(k_total, width)
+        column = 0
+        for name, size in (('steer_angle_cmd', n), ('steer_rate_cmd', n),
+                           ('drive_rate_cmd', n), ('steer_angle', n), ('steer_rate', n),
+                           ('drive_rate', n)):
+            out[name][:] = rows[:, column:column + size]
+            column += size
+        icm[:] = rows[:, column:column + 3]
+        column += 3
+        for name in ('error', 'force', 'velocity'):
+            debug[name][:] = rows[:, column:column + 2]
+            column += 2
     wall = time.perf_counter() - wall0
     if progress and wall > 2.0 and sys.stderr.isatty():
         print(file=sys.stderr)

@@ -99,32 +99,6 @@ class RhoControl:
         return new
 
 
-def last_lists(cmd: WheelCommand) -> tuple[list, list, list, list]:
-    """Return a command's steer angle, steer rate, drive angle and drive rate as float lists."""
-    return (np.asarray(cmd.steer_angle, dtype=float).tolist(),
-            np.asarray(cmd.steer_rate, dtype=float).tolist(),
-            np.asarray(cmd.drive_angle, dtype=float).tolist(),
-            np.asarray(cmd.drive_rate, dtype=float).tolist())
-
-
-def command_from_lists(dt: float, steer_angle: list, steer_rate: list, drive_rate: list,
-                       last_steer_rate: list, last_drive_angle: list,
-                       last_drive_rate: list):
-    """Do :meth:`Controller._command`'s arithmetic on float lists.
-
-    The fast paths' version: the same operations per wheel, numpy arrays built once.
-    Returns ``(command, lists)`` with ``lists`` = :func:`last_lists` of the command.
-    """
-    steer_accel = [(w - lw) / dt for w, lw in zip(steer_rate, last_steer_rate)]
-    drive_angle = [la + 0.5 * (d + ld) * dt
-                   for la, d, ld in zip(last_drive_angle, drive_rate, last_drive_rate)]
-    drive_accel = [(d - ld) / dt for d, ld in zip(drive_rate, last_drive_rate)]
-    array = np.array
-    cmd = WheelCommand(array(steer_angle), array(steer_rate), array(steer_accel),
-                       array(drive_angle), array(drive_rate), array(drive_accel))
-    return cmd, (steer_angle, steer_rate, drive_angle, drive_rate)
-
-
 class Controller:
     """One control cycle: (target ICM, measured wheels) -> wheel set points."""
 
@@ -216,3 +190,101 @@ class Controller:
             drive_accel=(drive_rate - last.drive_rate) / dt)
         self.last = cmd
         return cmd
+
+
+class FastPathMixin:
+    """A controller whose cycle is computed with Python floats, numpy arrays made on demand.
+
+    Mixed in before :class:`Controller`.  The subclass implements :meth:`_step_values`,
+    which advances one cycle and stores the command with :meth:`_set_last_values` (six
+    lists) and the debug values with :meth:`_set_debug_values` (six floats).  ``last`` and
+    ``debug`` are then built as numpy arrays only when read; assigning them (as
+    Controller.__init__, reset and _command do) works as before.  :meth:`step_lists` is the
+    simulation's fast path: the command as lists, no arrays made at all.
+    """
+
+    #: every step's command, icm and debug are new objects, never changed later
+    fresh_outputs = True
+
+    @property
+    def last(self) -> WheelCommand:
+        """Return the last command (built from the stored lists when needed)."""
+        cmd = self._last_cmd
+        if cmd is None:
+            array = np.array
+            cmd = self._last_cmd = WheelCommand(*[array(v) for v in self._last_values])
+        return cmd
+
+    @last.setter
+    def last(self, cmd: WheelCommand) -> None:
+        self._last_cmd = cmd
+        self._last_values = None
+
+    def last_values(self) -> tuple:
+        """Return the last command's six arrays as float lists (do not modify them)."""
+        values = self._last_values
+        if values is None:
+            c = self._last_cmd
+            values = self._last_values = tuple(
+                np.asarray(v, dtype=float).tolist()
+                for v in (c.steer_angle, c.steer_rate, c.steer_accel, c.drive_angle,
+                          c.drive_rate, c.drive_accel))
+        return values
+
+    def _set_last_values(self, values: tuple) -> None:
+        self._last_cmd = None
+        self._last_values = values
+
+    @property
+    def debug(self) -> dict:
+        """Return the last step's 'error', 'force' and 'velocity' (phi, theta) arrays."""
+        d = self._debug
+        if d is None:
+            e0, e1, f0, f1, v0, v1 = self._debug_values
+            array = np.array
+            d = self._debug = {'error': array((e0, e1)), 'force': array((f0, f1)),
+                               'velocity': array((v0, v1))}
+        return d
+
+    @debug.setter
+    def debug(self, d: dict) -> None:
+        self._debug = d
+        self._debug_values = None
+
+    def debug_values(self) -> tuple:
+        """Return :attr:`debug` as six floats: error, force and velocity (phi, theta)."""
+        values = self._debug_values
+        if values is None:
+            d = self._debug
+            values = self._debug_values = tuple(
+                float(v) for name in ('error', 'force', 'velocity') for v in d[name])
+        return values
+
+    def _set_debug_values(self, values: tuple) -> None:
+        self._debug = None
+        self._debug_values = values
+
+    def icm_values(self) -> tuple:
+        """Return :attr:`icm` as three floats (rho, phi, theta)."""
+        return float(self.rho_control.rho), float(self.phi), float(self.theta)
+
+    def step(self, target, measured: WheelState | None = None) -> WheelCommand:
+        """Compute one cycle's wheel set points for target (rho, phi, theta)."""
+        if self.aligning:
+            return self._align_command()
+        self._step_values(target)
+        return self.last
+
+    def step_lists(self, target) -> tuple:
+        """Do :meth:`step`; return the command as six float lists (do not modify them).
+
+        (steer angle, steer rate, steer accel, drive angle, drive rate, drive accel).
+        """
+        if self.aligning:
+            self._align_command()
+            return self.last_values()
+        self._step_values(target)
+        return self._last_values
+
+    def _step_values(self, target) -> None:
+        raise NotImplementedError

@@ -10,12 +10,12 @@ from ..angles import TWO_PI, wrap_scalar
 from ..base import WheelCommand, WheelState
 from ..potential import (attractive_force, attractive_force_scalar, repulsive_force,
                          repulsive_force_scalar)
-from .common import Controller, last_lists
+from .common import Controller, FastPathMixin
 
 HALF_PI = 0.5 * np.pi
 
 
-class PaperController(Controller):
+class PaperController(FastPathMixin, Controller):
     """Repulsive Khatib potentials around eq 13's points, attraction with friction (eq 16-21).
 
     The ICM (phi, theta) is a point mass (``virtual_mass``, 1 in the paper) driven by
@@ -25,8 +25,6 @@ class PaperController(Controller):
     """
 
     name = 'paper'
-    #: every step returns new arrays (command, icm, debug) and never changes them later
-    fresh_outputs = True
 
     def __init__(self, model, config, dt) -> None:
         """Set up and cache the singular points (eq 13)."""
@@ -35,17 +33,14 @@ class PaperController(Controller):
         self._cache_singular = (None, None)     # (source array, its rows as float pairs)
         self._cache_model = (None, None, None)  # (model, axis x list, axis y list)
         self._cache_target = (None, None)       # (limited target array, its float list)
-        self._cache_last = (None, None)         # (last command, its arrays as lists)
 
-    def step(self, target, measured: WheelState | None = None) -> WheelCommand:
-        """Advance the ICM one step towards ``target`` and return the wheel set points.
+    def _step_values(self, target) -> None:
+        """Advance the ICM one step towards ``target``; store the wheel set points.
 
         Computed with Python floats over the N wheels (numpy's per-call overhead was most
         of the cost on arrays this small); :meth:`step_numpy` is the same step composed of
         the numpy functions and gives the same numbers.
         """
-        if self.aligning:
-            return self._align_command()
         gains = self.config.gains
         dt = self.dt
         model = self.model
@@ -59,10 +54,7 @@ class PaperController(Controller):
         if self._cache_target[0] is not limited:
             self._cache_target = (limited, limited.tolist())
         rho_d, phi_d, theta_d = self._cache_target[1]
-        last = self.last
-        if self._cache_last[0] is not last:
-            self._cache_last = (last, last_lists(last))
-        last_angle, last_rate, last_drive_angle, last_drive_rate = self._cache_last[1]
+        last_angle, last_rate, _, last_drive_angle, last_drive_rate, _ = self.last_values()
 
         phi0, theta0 = self.phi, self.theta
         ft_phi, ft_theta, _, _, _ = attractive_force_scalar(
@@ -83,9 +75,8 @@ class PaperController(Controller):
         if abs(theta) > HALF_PI:                # the plane ends at pure rotation
             theta = min(max(theta, -HALF_PI), HALF_PI)
             v_theta = 0.0
-        self.debug = {'error': np.array((wrap_scalar(phi_d - phi0), theta_d - theta0)),
-                      'force': np.array((f_phi, f_theta)),
-                      'velocity': np.array((v_phi, v_theta))}
+        self._set_debug_values((wrap_scalar(phi_d - phi0), theta_d - theta0, f_phi, f_theta,
+                                v_phi, v_theta))
         self.phi, self.theta = phi, theta
         self.phi_dot, self.theta_dot = v_phi, v_theta
         ux, uy, steer_rate, rho_max = model.icm_steering_lists(phi, theta, v_phi, v_theta,
@@ -119,12 +110,8 @@ class PaperController(Controller):
             steer_accel.append((w - last_rate[i]) / dt)
             drive_angle.append(last_drive_angle[i] + 0.5 * (d + ld) * dt)
             drive_accel.append((d - ld) / dt)
-        array = np.array
-        cmd = WheelCommand(array(steer), array(steer_rate), array(steer_accel),
-                           array(drive_angle), array(drive_rate), array(drive_accel))
-        self.last = cmd
-        self._cache_last = (cmd, (steer, steer_rate, drive_angle, drive_rate))
-        return cmd
+        self._set_last_values((steer, steer_rate, steer_accel, drive_angle, drive_rate,
+                               drive_accel))
 
     def step_numpy(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Do :meth:`step` with the numpy functions (the reference for the fast path)."""
