@@ -105,9 +105,11 @@ class WheelModulePlant:
     def command_values(self, steer_angle, steer_rate, steer_accel, drive_angle, drive_rate,
                        drive_accel) -> None:
         """Do :meth:`command` for a command given as six lists of N floats."""
-        segment = (list(steer_angle) + list(drive_angle), list(steer_rate) + list(drive_rate),
-                   list(steer_accel) + list(drive_accel))
-        if not all(map(math.isfinite, segment[0] + segment[1] + segment[2])):
+        angle = [*steer_angle, *drive_angle]
+        rate = [*steer_rate, *drive_rate]
+        accel = [*steer_accel, *drive_accel]
+        segment = (angle, rate, accel)
+        if not all(map(math.isfinite, angle + rate + accel)):
             raise ValueError('wheel command with non-finite values')
         self._pending.append((self.time + self.config.delay, segment))
         self._last_command_time = self.time
@@ -133,8 +135,14 @@ class WheelModulePlant:
         last_command = self._last_command_time
         pending = self._pending
         active, since = self._active, self._active_since
-        runs = []                       # [segment or None (braking), [(h, tau0, tau1)]]
+        base = self.base
+        a_steer, a_drive = base.max_steer_accel, base.max_drive_accel
+        # per motor group: runs of steps of one segment [(segment or None, steps)], a step
+        # (h, tau0, tau1, reach, -reach, index) for steering, (h, tau1, reach, -reach,
+        # index) for the drives, (h, reach, -reach, index) for both when braking
+        steer_plan, drive_plan = [], []
         run_active = False
+        count = 0
         while t < end - 1e-12:
             while pending and pending[0][0] <= t + 1e-12:
                 _, active = pending.popleft()
@@ -146,18 +154,28 @@ class WheelModulePlant:
                 t_next = pending[0][0]
             h = t_next - t
             if h > 0.0:
-                segment = None if active is None or t - last_command > timeout else active
+                braking = active is None or t - last_command > timeout
+                segment = None if braking else active
                 if segment is not run_active:
                     run_active = segment
-                    run = []
-                    runs.append((segment, run))
-                tau0 = t - since
-                run.append((h, tau0, tau0 + h))
+                    steer_steps, drive_steps = [], []
+                    steer_plan.append((segment, steer_steps))
+                    drive_plan.append((segment, drive_steps))
+                reach_s, reach_d = a_steer * h, a_drive * h
+                if braking:
+                    steer_steps.append((h, reach_s, -reach_s, count))
+                    drive_steps.append((h, reach_d, -reach_d, count))
+                else:
+                    tau0 = t - since
+                    tau1 = tau0 + h
+                    steer_steps.append((h, tau0, tau1, reach_s, -reach_s, count))
+                    drive_steps.append((h, tau1, reach_d, -reach_d, count))
+                count += 1
             t = t_next
         self.time = t
         self._active, self._active_since = active, since
-        if runs:
-            self._integrate_runs(runs)
+        if count:
+            self._integrate_plans(steer_plan, drive_plan, count)
         n = self.n
         pos, rate = self._position, self._rate
         return pos[:n], rate[:n], pos[n:], rate[n:]
@@ -166,18 +184,24 @@ class WheelModulePlant:
         """Integrate one step of ``h`` seconds from the current time (no schedule)."""
         if h <= 0.0:
             return
-        active = self._active
-        if self.time - self._last_command_time > self.config.command_timeout:
-            active = None
-        tau0 = self.time - self._active_since
-        self._integrate_runs([(active, [(h, tau0, tau0 + h)])])
+        base = self.base
+        reach_s, reach_d = base.max_steer_accel * h, base.max_drive_accel * h
+        if (self._active is None
+                or self.time - self._last_command_time > self.config.command_timeout):
+            self._integrate_plans([(None, [(h, reach_s, -reach_s, 0)])],
+                                  [(None, [(h, reach_d, -reach_d, 0)])], 1)
+        else:
+            tau0 = self.time - self._active_since
+            tau1 = tau0 + h
+            self._integrate_plans([(self._active, [(h, tau0, tau1, reach_s, -reach_s, 0)])],
+                                  [(self._active, [(h, tau1, reach_d, -reach_d, 0)])], 1)
 
-    def _integrate_runs(self, runs: list) -> None:
-        """Integrate runs of steps, motor by motor: ``[(segment, [(h, tau0, tau1)])]``.
+    def _integrate_plans(self, steer_plan: list, drive_plan: list, count: int) -> None:
+        """Integrate ``count`` steps, motor by motor, as planned by :meth:`advance_values`.
 
-        ``segment`` is the (angle, rate, accel) reference in force (``tau`` counts from its
-        start), or None to brake to rest.  Within a step a motor's rate moves towards its
-        demand by at most ``accel * h`` (clipped when more was needed by over 1e-9
+        A run's segment is the (angle, rate, accel) reference in force (``tau`` counts from
+        its start), or None to brake to rest.  Within a step a motor's rate moves towards
+        its demand by at most ``accel * h`` (clipped when more was needed by over 1e-9
         relative) and never beyond its limit.
         """
         n = self.n
@@ -185,28 +209,17 @@ class WheelModulePlant:
         base = self.base
         gain = self.config.steer_position_gain
         tol = 1.0 + 1e-9
-        total = sum(len(run) for _, run in runs)
-        clipped = [False] * total       # per step: some motor clipped
-        for first, a_max, limit in ((0, base.max_steer_accel, base.max_steer_rate),
-                                    (n, base.max_drive_accel, base.max_drive_rate)):
+        clipped = [False] * count       # per step: some motor clipped
+        for first, plan, limit in ((0, steer_plan, base.max_steer_rate),
+                                   (n, drive_plan, base.max_drive_rate)):
             nlimit = -limit
-            # per run: its segment and per step (h, tau0, tau1, reach, -reach, index)
-            plan = []
-            count = 0
-            for segment, run in runs:
-                steps = []
-                for h, tau0, tau1 in run:
-                    reach = a_max * h
-                    steps.append((h, tau0, tau1, reach, -reach, count))
-                    count += 1
-                plan.append((segment, steps))
             steering = first == 0
             for i in range(first, first + n):
                 r0, p = rate[i], position[i]
                 for segment, steps in plan:
                     if segment is None:
                         # braking: demand 0 is within the rate limit, only the accel clips
-                        for h, tau0, tau1, reach, nreach, j in steps:
+                        for h, reach, nreach, j in steps:
                             change = 0.0 - r0
                             if change > reach:
                                 if change > reach * tol:
@@ -246,7 +259,7 @@ class WheelModulePlant:
                             p += 0.5 * (r0 + r1) * h
                             r0 = r1
                         continue
-                    for h, tau0, tau1, reach, nreach, j in steps:
+                    for h, tau1, reach, nreach, j in steps:
                         demand = rr + ra * tau1
                         if demand > limit:
                             demand = limit

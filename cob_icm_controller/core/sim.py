@@ -94,9 +94,10 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
         width = 6 * n + 3 + 6
         pack = struct.Struct(f'{width}d').pack
         packed = bytearray()
+        target_rows = target.tolist()
     for k in range(k_total):
         if fast:
-            values = step_lists(target[k])
+            values = step_lists(target_rows[k])
             command_values(*values)
             p_angle, p_rate, _, p_drive_rate = advance_values(dt)
             packed += pack(*values[0], *values[1], *values[4], *p_angle, *p_rate,
