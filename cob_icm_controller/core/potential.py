@@ -140,10 +140,14 @@ def repulsive_force_scalar(phi: float, theta: float, singular, gains: PotentialG
     pi, two_pi, sqrt = math.pi, TWO_PI, math.sqrt
     f_phi = f_theta = None
     for k, (s_phi, s_theta) in enumerate(singular):
-        dphi = (phi - s_phi + pi) % two_pi - pi
         dtheta = theta - s_theta
-        p, q = dphi / a, dtheta / b
-        r2 = p * p + q * q
+        q = dtheta / b
+        q2 = q * q
+        if q2 > far2:           # far on theta alone: r_IS^2 = p^2 + q^2 >= q^2
+            continue
+        dphi = (phi - s_phi + pi) % two_pi - pi
+        p = dphi / a
+        r2 = p * p + q2
         if r2 > far2:
             continue
         r = sqrt(r2)
@@ -160,16 +164,3 @@ def repulsive_force_scalar(phi: float, theta: float, singular, gains: PotentialG
     if f_phi is None:
         return 0.0, 0.0
     return pairwise_sum(f_phi) / a ** 2, pairwise_sum(f_theta) / b ** 2
-
-
-def attractive_force_scalar(phi: float, theta: float, phi_dot: float, theta_dot: float,
-                            phi_target: float, theta_target: float, gains: PotentialGains):
-    """Return :func:`attractive_force` as floats ``(f_phi, f_theta, d_phi, d_theta, nu)``."""
-    e_phi = wrap_scalar(phi_target - phi)
-    e_theta = theta_target - theta
-    gain = gains.k_p / gains.k_nu
-    d_phi, d_theta = gain * e_phi, gain * e_theta                               # eq 20
-    speed = math.hypot(d_phi, d_theta)
-    nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0                  # eq 21
-    return (-gains.k_nu * (phi_dot - nu * d_phi), -gains.k_nu * (theta_dot - nu * d_theta),
-            d_phi, d_theta, nu)

@@ -8,8 +8,7 @@ import numpy as np
 
 from ..angles import TWO_PI, wrap_scalar
 from ..base import WheelCommand, WheelState
-from ..potential import (attractive_force, attractive_force_scalar, repulsive_force,
-                         repulsive_force_scalar)
+from ..potential import attractive_force, repulsive_force, repulsive_force_scalar
 from .common import Controller, FastPathMixin
 
 HALF_PI = 0.5 * np.pi
@@ -57,13 +56,21 @@ class PaperController(FastPathMixin, Controller):
         last_angle, last_rate, _, last_drive_angle, last_drive_rate, _ = self.last_values()
 
         phi0, theta0 = self.phi, self.theta
-        ft_phi, ft_theta, _, _, _ = attractive_force_scalar(
-            phi0, theta0, self.phi_dot, self.theta_dot, phi_d, theta_d, gains)
+        phi_dot0, theta_dot0 = self.phi_dot, self.theta_dot
+        # attraction, eq 19-21 (attractive_force_scalar, inline)
+        e_phi = wrap_scalar(phi_d - phi0)
+        e_theta = theta_d - theta0
+        gain = gains.k_p / gains.k_nu
+        d_phi, d_theta = gain * e_phi, gain * e_theta
+        speed = math.hypot(d_phi, d_theta)
+        nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0
+        k_nu = gains.k_nu
         fs_phi, fs_theta = repulsive_force_scalar(phi0, theta0, singular, gains)
-        f_phi, f_theta = ft_phi + fs_phi, ft_theta + fs_theta
+        f_phi = -k_nu * (phi_dot0 - nu * d_phi) + fs_phi
+        f_theta = -k_nu * (theta_dot0 - nu * d_theta) + fs_theta
         mass = gains.virtual_mass
-        v_phi = self.phi_dot + f_phi / mass * dt
-        v_theta = self.theta_dot + f_theta / mass * dt
+        v_phi = phi_dot0 + f_phi / mass * dt
+        v_theta = theta_dot0 + f_theta / mass * dt
         # eq 21's nu caps the attraction only; the speed itself is held to v_max as well
         # (see step_numpy)
         speed = math.hypot(v_phi, v_theta)
@@ -75,8 +82,7 @@ class PaperController(FastPathMixin, Controller):
         if abs(theta) > HALF_PI:                # the plane ends at pure rotation
             theta = min(max(theta, -HALF_PI), HALF_PI)
             v_theta = 0.0
-        self._set_debug_values((wrap_scalar(phi_d - phi0), theta_d - theta0, f_phi, f_theta,
-                                v_phi, v_theta))
+        self._set_debug_values((e_phi, e_theta, f_phi, f_theta, v_phi, v_theta))
         self.phi, self.theta = phi, theta
         self.phi_dot, self.theta_dot = v_phi, v_theta
         ux, uy, steer_rate, rho_max = model.icm_steering_lists(phi, theta, v_phi, v_theta,
