@@ -123,14 +123,15 @@ def test_paper_step_equals_the_numpy_composition(state, sequence):
         assert fast.theta_dot == pytest.approx(reference.theta_dot, rel=1e-12, abs=1e-12)
 
 
+@pytest.mark.parametrize('controller', ['paper', 'direct'])
 @pytest.mark.parametrize('layout', sorted(LAYOUTS))
-def test_paper_closed_loop_equals_the_numpy_step(layout):
+def test_closed_loop_equals_the_numpy_step(controller, layout):
     base = LAYOUTS[layout]
     model = BaseModel(base)
     scenario = make_scenario('random', 60.0, seed=4)
     runs = []
     for method in ('step', 'step_numpy'):
-        ctrl = make_controller('paper', model, ControllerConfig(), 0.05)
+        ctrl = make_controller(controller, model, ControllerConfig(), 0.05)
         plant = WheelModulePlant(base, PlantConfig())
         ctrl.reset(plant.state)
         state, commands = plant.state, []
