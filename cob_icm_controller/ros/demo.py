@@ -420,8 +420,14 @@ def _progress_printer(label: str, total: float, enabled: bool,
 def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int | None = None,
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
              config: str | None = None, record: bool = True, plot: bool = True,
-             progress: bool = False, reaction_timeout: float = 5.0) -> DemoResult:
+             progress: bool = False, reaction_timeout: float = 30.0) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
+
+    ``reaction_timeout`` (s, wall) is how long a lockstep stage may take before the run is
+    given up as a node that stopped reacting.  It is generous: with 5 s, two 2-hour runs on a
+    heavily loaded machine (load 5 to 7 on 2 cores) ended with a stage not reached in time
+    (cause not established; a resend by Fast DDS's reliable protocol, whose heartbeats are
+    seconds apart, is a candidate).
 
     Raises DemoError (one line) for unusable arguments, parameters or output paths.
     """
