@@ -3,7 +3,7 @@
 Run: cd /work/main && ./run python benchmarks/latency.py [--steps-20 N] [--steps-200 N]
 [--executor events|single]
 
-Everything runs in one process on one executor of the kind ``run_main`` uses (rclpy's
+Everything runs in one process on an executor of the kind ``run_main`` uses (rclpy's
 EventsExecutor unless $COB_ICM_EXECUTOR or --executor says ``single``: the
 SingleThreadedExecutor), on the wall clock in real time (no simulated time), with
 ROS_AUTOMATIC_DISCOVERY_RANGE=OFF: icm_controller (config/cob3.yaml, rate_hz overridden to
@@ -24,7 +24,8 @@ quartile counts printed below check this.
 Floor.  In the same run, same executor and process, the probe also sends a bare
 Twist publisher -> subscriber hop (topic ``latency_floor``, the same QoS) before every step,
 at a random moment too, while the controller and fake base run ("loaded"); and once before
-the controller nodes exist, with only the probe in the executor ("idle").
+the controller nodes exist, with only the probe in the executor ("idle").  Each phase
+(idle floor, 20 Hz, 200 Hz) has an executor of its own, of the same kind.
 
 Split.  The controller's Twist callback is wrapped (an instance attribute: one
 time.time_ns() per Twist, then the node's own callback) to split each latency into the Twist
@@ -217,19 +218,23 @@ def spin_until(executor, condition, timeout: float, what: str, each=None) -> Non
             each()
 
 
-def idle_floor(context, executor, hops: int, rng) -> np.ndarray:
+def idle_floor(context, kind: str, hops: int, rng) -> np.ndarray:
     """Bare publisher -> subscriber hops with only the probe in the executor (ns)."""
+    executor = make_executor(context, kind)
     probe = Probe(context, 'latency_probe_idle', None, hops, rng)
     executor.add_node(probe)
-    probe.arm(0.01, probe.send_floor)
-    spin_until(executor, lambda: probe.done, 60.0, 'idle floor')
-    executor.remove_node(probe)
-    probe.destroy_node()
+    try:
+        probe.arm(0.01, probe.send_floor)
+        spin_until(executor, lambda: probe.done, 60.0, 'idle floor')
+    finally:
+        executor.shutdown(timeout_sec=0.1)     # an executor per phase: nodes let go at once
+        probe.destroy_node()
     return np.array(probe.floor_ns)
 
 
-def run_rate(context, executor, rate_hz: float, steps: int, rng) -> dict:
+def run_rate(context, kind: str, rate_hz: float, steps: int, rng) -> dict:
     """Controller + fake base + probe at ``rate_hz``; return the probe's measurements."""
+    executor = make_executor(context, kind)
     ctrl = IcmControllerNode(context=context, overrides={
         **load_params(CONFIG, 'icm_controller'), 'rate_hz': float(rate_hz)})
     fake = FakeBaseNode(context=context, overrides=load_params(CONFIG, 'fake_base'))
@@ -266,8 +271,7 @@ def run_rate(context, executor, rate_hz: float, steps: int, rng) -> dict:
         spin_until(executor, lambda: probe.done, 180.0, f'{steps} steps at {rate_hz:g} Hz')
         wall = time.monotonic() - t0
     finally:
-        for node in nodes:
-            executor.remove_node(node)
+        executor.shutdown(timeout_sec=0.1)
         for node in nodes:
             node.destroy_node()
     return {'period': period, 'latency': np.array(probe.latency_ns),
@@ -298,13 +302,11 @@ def main() -> None:
 
     context = Context()
     rclpy.init(args=[], context=context)
-    executor = make_executor(context, kind)
     try:
-        floor_idle = ms(idle_floor(context, executor, args.idle_hops, rng))
-        runs = {rate: run_rate(context, executor, rate, steps, rng)
+        floor_idle = ms(idle_floor(context, kind, args.idle_hops, rng))
+        runs = {rate: run_rate(context, kind, rate, steps, rng)
                 for rate, steps in ((20.0, args.steps_20), (200.0, args.steps_200))}
     finally:
-        executor.shutdown(timeout_sec=0.1)
         rclpy.try_shutdown(context=context)
 
     print()

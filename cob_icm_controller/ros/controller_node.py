@@ -214,7 +214,7 @@ class JointFeedback:
         Which message entry goes to which wheel joint is worked out once per list of names
         (a repeated name: its last entry counts, as in a dict).
         """
-        key = tuple(names)
+        key = names if type(names) is tuple else tuple(names)
         found = self._maps.get(key)
         if found is None:
             pairs = {}

@@ -160,7 +160,7 @@ def _values(values: Sequence[float], count: int, field: str, what: str,
     if len(values) != count:
         raise MessageError(f'{what}: {field} has {len(values)} values for {count} joints')
     array = np.asarray(values, dtype=float)
-    if not np.all(np.isfinite(array)):
+    if not np.isfinite(array).all():
         raise MessageError(f'{what}: {field} has a non-finite value')
     return array
 

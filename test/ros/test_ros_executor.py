@@ -186,3 +186,65 @@ def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, mon
         executor.shutdown(timeout_sec=0.1)
         tap.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+# ------------------------------------------------- what the faster cycle must keep
+def test_joint_feedback_update_arrays_matches_update():
+    """The per-name-list index gives what the dict merge gave: any order, subset, repeats."""
+    from cob_icm_controller.ros.controller_node import JointFeedback
+    import numpy as np
+    steer = ['s0', 's1', 's2', 's3']
+    drive = ['d0', 'd1', 'd2', 'd3']
+    rng = random.Random(4)
+    a, b = JointFeedback(steer, drive), JointFeedback(steer, drive)
+    pool = steer + drive + ['elbow', 'wrist']
+    for step in range(200):
+        names = [rng.choice(pool) for _ in range(rng.randint(0, 12))]
+        pos = np.array([rng.uniform(-3, 3) for _ in names])
+        vel = np.array([rng.uniform(-3, 3) for _ in names])
+        hit = a.update({n: (float(p), float(v)) for n, p, v in zip(names, pos, vel)}, step)
+        assert b.update_arrays(tuple(names), pos, vel, step) == hit
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.velocity, b.velocity)
+        np.testing.assert_array_equal(a.received_ns, b.received_ns)
+
+
+def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
+    """icm_state, icm_target, cmd_vel_active and diagnostics are built only for a subscriber:
+    one that comes later gets each cycle, stamped as that cycle's wheel_commands."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from geometry_msgs.msg import TwistStamped, Vector3Stamped
+    from rclpy.executors import SingleThreadedExecutor
+    from cob_icm_controller.ros import convert
+
+    executor = SingleThreadedExecutor(context=context)
+    ctrl = IcmControllerNode(context=context, overrides=cob3('icm_controller'))
+    fake = FakeBaseNode(context=context, overrides=cob3('fake_base'))
+    early = Tap(context, {'wheel_commands': JointTrajectory}, use_sim_time=False)
+    nodes = [ctrl, fake, early]
+    for node in nodes:
+        executor.add_node(node)
+    try:
+        wait_for(executor, lambda: len(early.got['wheel_commands']) >= 3, timeout=10.0,
+                 what='cycles')
+        topics = {'icm_state': Vector3Stamped, 'icm_target': Vector3Stamped,
+                  'cmd_vel_active': TwistStamped, 'diagnostics': DiagnosticArray}
+        late = Node('late_tap', context=context, start_parameter_services=False)
+        got = {topic: [] for topic in topics}
+        for topic, msg_type in topics.items():
+            late.create_subscription(msg_type, topic, got[topic].append, QOS)
+        nodes.append(late)
+        executor.add_node(late)
+        wait_for(executor, lambda: all(len(v) >= 5 for v in got.values()), timeout=10.0,
+                 what='the late topics')
+        commands = {convert.stamp_ns(m.header.stamp) for m in early.got['wheel_commands']}
+        for topic, msgs in got.items():             # one per cycle from the first on
+            stamps = [convert.stamp_ns(m.header.stamp) for m in msgs]
+            assert len(set(stamps)) == len(stamps), topic
+            assert set(stamps) == {t for t in commands if stamps[0] <= t <= stamps[-1]}, topic
+        assert got['cmd_vel_active'][-1].header.frame_id == 'base_link'
+        assert got['diagnostics'][-1].status[0].name == 'icm_controller: ICM control'
+    finally:
+        executor.shutdown(timeout_sec=0.1)
+        for node in nodes:
+            node.destroy_node()
