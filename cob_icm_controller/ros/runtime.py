@@ -6,10 +6,11 @@ import os
 import re
 import signal
 import sys
+import time
 from typing import Callable, Iterable, Sequence
 
 import rclpy
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
 from rclpy.experimental import EventsExecutor
@@ -53,6 +54,47 @@ def make_executor(context: Context, kind: str | None = None) -> Executor:
     return EXECUTORS[executor_kind(kind)](context=context)
 
 
+class TimerKeeper:
+    """Run a timer the executor has left overdue (the EventsExecutor under a message flood).
+
+    The EventsExecutor runs callbacks in the order their events arrived: under a flood of
+    messages faster than their callbacks go, a due timer waits behind every message queued
+    before it (the SingleThreadedExecutor looks at timers first, and the middleware's
+    history bounds the messages).  Called between two ``spin_once``, this looks at most once
+    a millisecond at the nodes' timers; one overdue by a quarter of its period or more is
+    called here, as an executor calls it (``call_timer`` then the callback), and the
+    executor's own event for it then finds it not ready and skips it.  A timer the executor
+    keeps up with is never touched; timers of period 0 are left alone.
+    """
+
+    CHECK_NS = 1_000_000
+
+    def __init__(self, nodes: Sequence[Node]) -> None:
+        """Watch the timers of ``nodes`` (looked up each time: timers come and go)."""
+        self.nodes = nodes
+        self.next_check_ns = 0
+        self.rescued = 0
+
+    def __call__(self) -> None:
+        now = time.monotonic_ns()
+        if now < self.next_check_ns:
+            return
+        self.next_check_ns = now + self.CHECK_NS
+        for node in self.nodes:
+            for timer in list(node.timers):
+                try:
+                    period = timer.timer_period_ns
+                    remaining = timer.time_until_next_call()
+                    if period <= 0 or remaining is None or remaining > -(period // 4):
+                        continue
+                    with timer.handle:
+                        timer.handle.call_timer()
+                except InvalidHandle:        # destroyed meanwhile
+                    continue
+                self.rescued += 1
+                timer.callback()
+
+
 class StartupError(Exception):
     """A node cannot start (bad parameter, bad argument): printed as one line, exit 1."""
 
@@ -94,7 +136,8 @@ def run_main(prog: str, args: Sequence[str] | None,
     The executor is rclpy's EventsExecutor unless $COB_ICM_EXECUTOR says ``single``
     (SingleThreadedExecutor); see :func:`make_executor`.  Either is spun one event at a
     time (``spin_once`` with a timeout) so that the stop flag, ``done()`` and ``poll()``
-    are looked at between two callbacks.
+    are looked at between two callbacks; on the EventsExecutor a :class:`TimerKeeper`
+    keeps the timers ahead of a message flood.
 
     ``args`` are the process arguments (``sys.argv`` when None, as console scripts are
     called); rclpy's own signal handlers are not installed, so that a node's ``close()``
@@ -143,12 +186,15 @@ def run_main(prog: str, args: Sequence[str] | None,
             executor.add_node(node)
         timeout = 0.1 if poll is None else 0.02
         spin_once = executor.spin_once
+        keep = TimerKeeper(nodes) if kind == 'events' else (lambda: None)
         if poll is None and done is None:
             while not stop.requested and context.ok():
                 spin_once(timeout_sec=timeout)
+                keep()
         else:
             while context.ok() and not stop.requested and not (done is not None and done()):
                 spin_once(timeout_sec=timeout)
+                keep()
                 if poll is not None:
                     poll()
     except KeyboardInterrupt:

@@ -129,6 +129,66 @@ def test_run_main_stops_on_a_signal_and_closes_the_nodes(monkeypatch, kind, sign
     assert signal.getsignal(signum) is handler              # the handler is given back
 
 
+class _Flooded(Node):
+    """A 20 Hz timer counting cycles, and a subscription whose callback takes 1 ms."""
+
+    def __init__(self, context) -> None:
+        super().__init__('flooded', context=context, start_parameter_services=False)
+        self.cycles = 0
+        self.taken = 0
+        self.create_subscription(Int32, 'flood', self._on_msg, QOS)
+        self.create_timer(0.05, self._on_timer)
+
+    def _on_msg(self, msg) -> None:
+        self.taken += 1
+        time.sleep(0.001)                 # slower than the flood: a queue builds up
+
+    def _on_timer(self) -> None:
+        self.cycles += 1
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_run_main_keeps_a_timer_running_under_a_message_flood(monkeypatch, kind):
+    """Messages arrive faster than their callback goes (3 kHz against 1 ms each) for 2 s:
+    the 20 Hz timer still runs (on the EventsExecutor through runtime.TimerKeeper)."""
+    import threading
+    monkeypatch.setenv(EXECUTOR_ENV, kind)
+    made, stop, sent = [], threading.Event(), [0]
+
+    def flood(pub):
+        while not stop.is_set():
+            for _ in range(30):
+                pub.publish(Int32(data=sent[0]))
+                sent[0] += 1
+            stop.wait(0.01)
+
+    def make(context):
+        made.append(_Flooded(context))
+        source = Node('flood_source', context=context, start_parameter_services=False)
+        made.append(source)
+        thread = threading.Thread(target=flood, args=(source.create_publisher(
+            Int32, 'flood', QOS),))
+        made.append(thread)
+        thread.start()
+        return made[:2]
+
+    def done() -> bool:
+        if time.monotonic() < t0 + 2.0:
+            return False
+        stop.set()                               # the flood ends before the nodes go
+        made[2].join()
+        return True
+
+    t0 = time.monotonic()
+    try:
+        assert run_main('flooded', [], make, done=done) == 0
+    finally:
+        stop.set()
+    node = made[0]
+    assert sent[0] > 2 * node.taken                 # it was a flood: most never got taken
+    assert node.cycles >= 10, f'{node.cycles} cycles in 2 s at 20 Hz'
+
+
 def test_run_main_refuses_an_unknown_executor_in_one_line(monkeypatch, capsys):
     monkeypatch.setenv(EXECUTOR_ENV, 'bogus')
     assert run_main('pinger', [], lambda context: [_Pinger(context)]) == 2
