@@ -381,6 +381,62 @@ def count_publications(nodes, topics) -> dict:
     return counts
 
 
+#: s (wall) a lockstep stage waits for a node whose clock lags the step before /clock is resent
+CLOCK_RESEND_S = 1.0
+
+
+class ClockResend:
+    """A lockstep stage condition that resends /clock when the stage's node missed it.
+
+    The nodes' /clock subscriptions are rclpy's TimeSource's, best effort: a lost /clock
+    message is harmless to free-running nodes (the next one comes a step later), but in
+    lockstep the next step waits for the node's clock to reach this one, for ever.  When the
+    node's clock is still behind the step after CLOCK_RESEND_S of wall time, the fake base's
+    /clock publisher sends the step's time again (the bag then holds that /clock twice;
+    ``resends`` counts them, reported as ``clock_resends``).
+    """
+
+    def __init__(self, condition: Callable[[int], bool], node: Node, clock_pub,
+                 resends: dict) -> None:
+        """Wrap ``condition(t_ns)`` of the stage whose node is ``node``."""
+        self.condition = condition
+        self.node = node
+        self.clock_pub = clock_pub
+        self.resends = resends
+        self._t = None
+        self._since = 0.0
+
+    def __call__(self, t_ns: int) -> bool:
+        """Return the stage condition; resend /clock when the node's clock lags for too long."""
+        if self.condition(t_ns):
+            return True
+        node_ns = self.node.get_clock().now().nanoseconds
+        if node_ns < t_ns:
+            now = time.perf_counter()
+            if self._t != t_ns:
+                self._t, self._since = t_ns, now
+            elif now - self._since >= CLOCK_RESEND_S:
+                self.clock_pub.publish(convert.clock_msg(t_ns))
+                self.resends[self.node.get_name()] = self.resends.get(self.node.get_name(), 0) + 1
+                print(f'\ndemo: {self.node.get_name()}\'s clock at {node_ns * 1e-9:.3f} s after '
+                      f'{now - self._since:.1f} s at step {t_ns * 1e-9:.3f} s: /clock resent',
+                      file=sys.stderr, flush=True)
+                self._since = now
+        return False
+
+
+def _stall_state(ctrl, player, fake) -> str:
+    """Return the nodes' clocks and the controller's cycle state, for a stalled lockstep."""
+    try:
+        return (f' (clocks: icm_controller {ctrl.get_clock().now().nanoseconds * 1e-9:.3f} s, '
+                f'scenario_player {player.get_clock().now().nanoseconds * 1e-9:.3f} s, '
+                f'fake_base {fake.sim_time_ns * 1e-9:.3f} s; controller cycle due '
+                f'{ctrl.cycle_due()}; last command stamps: controller '
+                f'{ctrl.last_command_stamp_ns}, fake_base {fake.last_command_stamp_ns})')
+    except Exception as exc:        # a diagnostic only
+        return f' (node state unavailable: {one_line(exc)})'
+
+
 def run_name(scenario: str, out: Path) -> str:
     """Return a new run name under ``out``: demo_<scenario>_<YYYYmmdd_HHMMSS>[_n]."""
     base = f'demo_{scenario}_{datetime.datetime.now():%Y%m%d_%H%M%S}'
@@ -445,6 +501,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     executors: list[SingleThreadedExecutor] = []
     bag = None
     recorder = None
+    resends: dict = {}
+    ctrl = player = fake = None
     try:
         try:
             fake = FakeBaseNode(context=context, external_stepping=fast,
@@ -512,9 +570,11 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             report(scenario_s)
         wall0 = time.perf_counter()
         if fast:
-            driver = LockstepDriver(fake, [(source_ex, player.settled),
-                                           (main_ex, controller_settled(ctrl, fake))],
-                                    reaction_timeout=reaction_timeout, drain=[record_ex])
+            driver = LockstepDriver(fake, [
+                (source_ex, ClockResend(player.settled, player, fake.clock_pub, resends)),
+                (main_ex, ClockResend(controller_settled(ctrl, fake), ctrl, fake.clock_pub,
+                                      resends))],
+                reaction_timeout=reaction_timeout, drain=[record_ex])
             driver.run_until(lambda t: player.finished,
                              progress=lambda t: tick(player.scenario_time(t)))
         else:
@@ -541,6 +601,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                         'cycles': int(len(run.t)), 'controller': ctrl.settings.controller,
                         'scenario': scene.name, 'seed': scene.seed})
         metrics.update(rss.metrics())
+        metrics['clock_resends'] = sum(resends.values())
         recorded = dict(data.counts)
         published = dict(published)
         messages = sum(recorded.values())
@@ -564,7 +625,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
         return DemoResult(metrics, run, bag_path, figures, messages, published, recorded)
     except LockstepTimeout as exc:
-        raise DemoError(f'a node stopped reacting: {exc}') from None
+        raise DemoError(f'a node stopped reacting: {exc}'
+                        f'{_stall_state(ctrl, player, fake)}') from None
     finally:
         if bag is not None and not bag.closed:
             bag.close()

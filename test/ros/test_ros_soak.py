@@ -53,7 +53,10 @@ def test_random_soak_through_both_nodes(tmp_path):
     # the topics published together have equal counts, those of the run's cycles and plant
     # steps (fig8's 10 s: 201 and 1006, one more cycle and half a cycle of steps than 10 s)
     assert {counts[t] for t in CYCLE_TOPICS} == {int(DURATION * 20) + 1}
-    assert {counts[t] for t in STEP_TOPICS} == {int(round((DURATION + 0.05) * 100)) + 1}
+    # (and /clock as often again as the demo had to resend it to a node that missed it)
+    steps = int(round((DURATION + 0.05) * 100)) + 1
+    assert {counts[t] for t in STEP_TOPICS if t != '/clock'} == {steps}
+    assert counts['/clock'] == steps + m['clock_resends']
     assert sum(counts.values()) == result.messages
     # and the independent reader opens it with the same topics and counts, and decodes
     from rosbags.rosbag2 import Reader
