@@ -1,11 +1,23 @@
-"""The demo's bounded memory: its spills, their read-back, and its own VmRSS measurement."""
+"""The demo's long-run machinery: bounded memory (spills, their read-back), its own VmRSS
+measurement, and the /clock resend that keeps lockstep going when a node missed a /clock."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 
-from cob_icm_controller.ros.demo import _by_stamp, rss_mib, RssMonitor, Spill
+from cob_icm_controller.ros import demo
+from cob_icm_controller.ros.demo import _by_stamp, ClockResend, rss_mib, RssMonitor, Spill
+from cob_icm_controller.ros.runtime import QOS
 
 
 def test_spill_reads_back_every_row_exactly():
@@ -62,3 +74,43 @@ def test_the_rss_monitor_sees_memory_the_run_keeps():
     m = monitor.metrics()
     assert m['rss_growth_mib'] > 35.0 and m['rss_peak_growth_mib'] >= m['rss_growth_mib']
     del kept
+
+
+def test_clock_resend_brings_a_node_that_missed_its_clock_to_the_step(monkeypatch):
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=ctx)
+    nodes = []
+    try:
+        source = Node('clock_source', context=ctx, start_parameter_services=False)
+        nodes.append(source)
+        clock_pub = source.create_publisher(Clock, '/clock', QOS)
+        late = Node('late_node', context=ctx, start_parameter_services=False,
+                    parameter_overrides=[Parameter('use_sim_time', value=True)])
+        nodes.append(late)
+        executor.add_node(late)
+        deadline = time.monotonic() + 5.0
+        while clock_pub.get_subscription_count() < 1:
+            assert time.monotonic() < deadline, '/clock not matched'
+            executor.spin_once(timeout_sec=0.01)
+        monkeypatch.setattr(demo, 'CLOCK_RESEND_S', 0.0)
+        resends = {}
+        t = 5_000_000_000                 # a step whose /clock the node never got
+        stage = ClockResend(lambda t_ns: late.get_clock().now().nanoseconds >= t_ns, late,
+                            clock_pub, resends)
+        assert not stage(t) and resends == {}        # first look: no resend yet
+        assert not stage(t) and resends == {'late_node': 1}
+        deadline = time.monotonic() + 5.0
+        while not stage(t):
+            assert time.monotonic() < deadline, 'the resent /clock did not arrive'
+            executor.spin_once(timeout_sec=0.01)
+        assert late.get_clock().now().nanoseconds == t
+        assert stage(t + 0) and resends['late_node'] >= 1
+        before = dict(resends)
+        assert ClockResend(lambda t_ns: True, late, clock_pub, resends)(t + 10**9)
+        assert resends == before                     # a settled stage resends nothing
+    finally:
+        executor.shutdown(timeout_sec=0.1)
+        for node in nodes:
+            node.destroy_node()
+        rclpy.try_shutdown(context=ctx)
