@@ -297,6 +297,10 @@ def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
         executor.add_node(late)
         wait_for(executor, lambda: all(len(v) >= 5 for v in got.values()), timeout=10.0,
                  what='the late topics')
+        last = max(convert.stamp_ns(v[-1].header.stamp) for v in got.values())
+        wait_for(executor, lambda: convert.stamp_ns(
+            early.got['wheel_commands'][-1].header.stamp) >= last, timeout=10.0,
+            what='the same cycles on wheel_commands')      # (delivered in any order)
         commands = {convert.stamp_ns(m.header.stamp) for m in early.got['wheel_commands']}
         for topic, msgs in got.items():             # one per cycle from the first on
             stamps = [convert.stamp_ns(m.header.stamp) for m in msgs]
