@@ -6,10 +6,9 @@ The in-process flood is in test_ros_bad_input.py; here the messages cross proces
 boundaries, through the middleware, as they would from real drivers and planners.
 
 Both executors the nodes can spin on are tried ($COB_ICM_EXECUTOR).  On rclpy's
-EventsExecutor (the default) the controller falls behind: every arriving message is queued as
-an event ahead of the timer's, so under this flood (four topics at 2.5 kHz) its cycles stall
-(3 of 80 in one run here; it passes at 1 kHz a topic); that case is marked as expected to fail
-until the controller's executor keeps its timer ahead of a flood.
+EventsExecutor (the default) every arriving message is queued as an event ahead of the
+timer's: before run_main's TimerKeeper this flood (four topics at 2.5 kHz) stalled the
+controller's cycles (3 of 80 in 4 s here).
 """
 
 from __future__ import annotations
@@ -138,11 +137,7 @@ def output(proc) -> str:
     return proc.log.read()
 
 
-@pytest.mark.parametrize('executor_kind', [
-    'single',
-    pytest.param('events', marks=pytest.mark.xfail(
-        reason='EventsExecutor: a message flood queues ahead of the control timer')),
-])
+@pytest.mark.parametrize('executor_kind', ['single', 'events'])
 def test_controller_process_keeps_its_rate_under_a_kilohertz_flood_from_two_processes(
         executor_kind, local, processes, monkeypatch):
     executor, tap = local
