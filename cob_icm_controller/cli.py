@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 
 
@@ -146,6 +147,10 @@ def cmd_sim(args) -> int:
 
 def cmd_demo(args) -> int:
     """Run controller, fake base and scenario player on ROS; report the topic-measured metrics."""
+    # the run is all in this process: unless told otherwise, nothing of it reaches the
+    # network (its /clock would drive other simulated-time nodes) and no other ROS traffic
+    # on the machine reaches its nodes (another run's commands would change its metrics)
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
     try:
         from .ros.demo import DemoError, run_demo
     except ImportError as exc:
