@@ -14,10 +14,11 @@ where the previous one ended, so a plant that honours accelerations follows it e
    singular point's neighbourhood an obstacle whose approach component is turned aside
    (so a target straight behind it is reached round the side, no saddle) and never entered
    (the next position is predicted: no dive at a finite step);
-2. the next ICM velocity and rho are chosen on the segment from "keep the wheels' rates" to
-   "what the field asks" as far as every wheel's steer rate, steer acceleration, drive rate
-   and drive acceleration allow (each is linear in the velocity and in rho: the largest
-   feasible step is found in closed form);
+2. the next ICM position (hence its velocity) and rho are chosen on the segment from "keep
+   the wheels' rates" to "what the field asks" as far as every wheel's steer rate, steer
+   acceleration, drive rate and drive acceleration allow (each is linear, to first order,
+   in the ICM's displacement and in rho: the largest feasible step is found in closed
+   form, then checked exactly and shortened if need be);
 3. a final clip to the limits, which the planning makes a no-op in practice and which makes
    the limits hold for every command whatever happens (counted in ``clipped_cycles``).
 """
@@ -121,7 +122,6 @@ class SphereController(Controller):
         self.h = model.coupling - model.d_w / model.r   # drive rate per steer rate
         self.n = np.array([1.0, 0.0, 0.0])
         self.n_dot = np.zeros(3)
-        self.n_dot_prev = np.zeros(3)
         self.rho = 0.0
         self.psi = np.zeros(model.n)        # the plan's wheel state at the segment start
         self.w_s = np.zeros(model.n)
@@ -154,7 +154,6 @@ class SphereController(Controller):
         ct = math.cos(theta)
         self.n = np.array([ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)])
         self.n_dot = np.zeros(3)
-        self.n_dot_prev = np.zeros(3)
         twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
         tn = np.array([twist[0], twist[1], twist[2] * model.d_max])
         self.rho = float(tn @ self.n)
@@ -274,11 +273,12 @@ class SphereController(Controller):
     def _track_step(self, rho_t, n_t) -> WheelCommand:
         """One cycle of normal tracking.
 
-        The segment's end is planned as a displacement of the ICM from where the present
-        motion leads (the trapezoid of the last and the predicted velocity): the steering
-        angles there are the geometric ones of the new ICM, and the steering rates are
-        what carries each wheel there on a segment of constant acceleration, so that the
-        next segment starts exactly where this one ends, in angle and in rate.
+        The segment's end is planned as a displacement of the ICM from where its present
+        velocity leads.  Each wheel's end rate is half what carries it onto the new ICM's
+        steering angle on a segment of constant acceleration and half the rate of the
+        ICM's motion there (:data:`LANDING_BLEND`); its end angle is where that segment
+        takes it, so the next segment starts exactly where this one ends, in angle and in
+        rate, and a plant that follows segments never sees a jump.
         """
         dt = self.dt
         # predicted with the present velocity (a predictor extrapolating the last change
@@ -292,7 +292,12 @@ class SphereController(Controller):
         return self._emit(*plan)
 
     def _geometry(self, n):
-        """Return (ux, uy, qb, basis, psi, sign, g, gb) of the ICM n (see :meth:`_plan`)."""
+        """Return (qb, basis, psi, g, gb) of the ICM n.
+
+        ``qb`` (N, 2) steering rates per ICM velocity in the tangent ``basis`` (3, 2),
+        ``psi`` the steering angles nearest the plan's, ``g`` the drive rates per unit rho,
+        ``gb`` (N, 2) their change per unit rho and ICM velocity.
+        """
         model = self.model
         basis = _basis(n)
         ux, uy, q, w = self._wheel_terms(n)
@@ -408,7 +413,6 @@ class SphereController(Controller):
                            self.drive_angle.copy(), self.w_d.copy(), (w_d_new - self.w_d) / dt)
         self.drive_angle = self.drive_angle + 0.5 * (self.w_d + w_d_new) * dt
         self.psi, self.w_s, self.w_d = psi_new, w_s_new, w_d_new
-        self.n_dot_prev = self.n_dot
         self.n, self.n_dot, self.rho = n_next, n_dot_new, float(rho_new)
         self.rho_control.rho = abs(self.rho)
         self._update_angles()
