@@ -73,7 +73,7 @@ DIAGNOSTIC_KEYS = (
     'controller', 'rate_hz', 'active_source', 'target_rho', 'target_phi', 'target_theta',
     'icm_rho', 'icm_phi', 'icm_theta', 'max_steer_rate_cmd', 'feedback_age',
     'rejected_twists', 'limited_twists', 'rejected_joint_states', 'stale_joints',
-    'feedback_losses', 'cycles')
+    'feedback_losses', 'cycles', 'early_cycles')
 
 
 # ------------------------------------------------------------------------ settings
@@ -290,6 +290,9 @@ class IcmControllerNode(Node):
         self.target = np.zeros(3)                 # (rho, phi, theta) of the last cycle
         self.active: Source | None = None
         self.cycles = 0
+        #: timer calls refused because they came less than half a period after the last
+        #: cycle (an executor's late call for a cycle already run, see _on_cycle)
+        self.early_cycles = 0
         self.commands_published = 0
         self.rejected_joint_states = 0
         self.feedback_lost = False                # joint_states older than feedback_timeout
@@ -345,6 +348,13 @@ class IcmControllerNode(Node):
 
     def _on_cycle(self) -> None:
         now_ns = self.get_clock().now().nanoseconds
+        last = self.last_cycle_ns
+        if last is not None and 0 <= now_ns - last < 0.5e9 / self.settings.rate_hz:
+            # never two cycles within half a period: under a message flood the executor's
+            # own, late call of a timer the TimerKeeper already ran would step the core
+            # twice and publish two commands microseconds apart (a cycle ahead, then a gap)
+            self.early_cycles += 1
+            return
         self.last_cycle_ns = now_ns
         self.cycles += 1
         if not self.started:
@@ -486,6 +496,7 @@ class IcmControllerNode(Node):
             ' '.join(self.stale_joints) if self.started else '',
             str(self.feedback_losses),
             str(self.cycles),
+            str(self.early_cycles),
         )
         for item, value in zip(self._diagnostic_values, values):
             item.value = value

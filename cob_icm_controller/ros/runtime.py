@@ -62,9 +62,14 @@ class TimerKeeper:
     before it (the SingleThreadedExecutor looks at timers first, and the middleware's
     history bounds the messages).  Called between two ``spin_once``, this looks at most once
     a millisecond at the nodes' timers; one overdue by a quarter of its period or more is
-    called here, as an executor calls it (``call_timer`` then the callback), and the
-    executor's own event for it then finds it not ready and skips it.  A timer the executor
-    keeps up with is never touched; timers of period 0 are left alone.
+    called here, as an executor calls it (``call_timer`` then the callback).  Where the
+    executor had already queued its own call of that timer, the queued call still comes
+    (rclpy's EventsExecutor does not look at readiness again when it dispatches): the
+    timer's callback then runs a second time, late, and the schedule moves on by two
+    periods.  icm_controller therefore refuses a cycle that comes less than half a period
+    after its last one (``early_cycles`` in its diagnostics): under a flood a cycle can be
+    lost that way, never run twice.  A timer the executor keeps up with is never touched;
+    timers of period 0 are left alone.
     """
 
     CHECK_NS = 1_000_000

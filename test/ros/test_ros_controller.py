@@ -302,3 +302,22 @@ def test_close_ramps_the_base_to_rest_within_limits(rig):
     pos = np.array([p.positions for p in points])[:, :4]
     rate = np.maximum(np.abs(vel[:-1, :4]), np.abs(vel[1:, :4]))
     assert np.all(np.abs(np.diff(pos, axis=0)) <= rate * 0.05 * 1.05 + 1e-6)
+
+
+def test_a_second_call_of_the_same_cycle_is_refused_and_counted(rig):
+    """An executor's late call of a cycle already run (EventsExecutor + TimerKeeper under a
+    flood) must not step the core twice: no second command, counted in diagnostics."""
+    r = rig(WATCH)
+    r.tap.twist('cmd_vel', 0.5, 0.0, 0.0)
+    r.run_for(0.5)
+    r.flush()
+    before = len(r.tap.got['wheel_commands'])
+    r.ctrl._on_cycle()                  # the timer's callback once more, at the same time
+    r.flush()
+    assert len(r.tap.got['wheel_commands']) == before
+    assert r.ctrl.early_cycles == 1
+    r.run_for(0.2)                      # and the next cycles come as before
+    r.flush()
+    got = stamps(r.tap.got['wheel_commands'])
+    assert len(got) == before + 4 and set(np.diff(got)) == {MS50}
+    assert diag(r.tap.got['diagnostics'][-1])[2]['early_cycles'] == '1'

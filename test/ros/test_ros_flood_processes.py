@@ -180,6 +180,10 @@ def test_controller_process_keeps_its_rate_under_a_kilohertz_flood_from_two_proc
     expected = rate_hz * window
     assert 0.5 * expected <= len(during) <= 1.5 * expected + 2, \
         f'{len(during)} wheel_commands in {window:.2f} s of flood at {rate_hz:g} Hz'
+    # never two cycles for one: no command closer than half a period to the one before
+    stamps = [convert.stamp_ns(m.header.stamp) for m in during]
+    gaps = [b - a for a, b in zip(stamps, stamps[1:])]
+    assert min(gaps) >= 0.5e9 / rate_hz, f'two cycles {min(gaps) * 1e-6:.3f} ms apart'
     # it followed the flood (the base was commanded to move) ...
     assert any(max(abs(v) for v in m.points[0].velocities) > 0.0 for m in during)
     # ... and stays up and keeps publishing after it
