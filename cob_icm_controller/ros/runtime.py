@@ -13,7 +13,10 @@ import rclpy
 from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.context import Context
 from rclpy.executors import Executor, SingleThreadedExecutor
-from rclpy.experimental import EventsExecutor
+try:
+    from rclpy.experimental import EventsExecutor
+except ImportError:            # an rclpy without it: the SingleThreadedExecutor only
+    EventsExecutor = None
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -33,16 +36,19 @@ EXECUTOR_ENV = 'COB_ICM_EXECUTOR'
 #: rebuilds it on every call: most of a 20 Hz node's CPU time); ``single`` is the
 #: SingleThreadedExecutor the nodes used before (the same callbacks in the same order of
 #: arrival, only slower)
-EXECUTORS = {'events': EventsExecutor, 'single': SingleThreadedExecutor}
+EXECUTORS = ({'events': EventsExecutor} if EventsExecutor is not None else {})
+EXECUTORS['single'] = SingleThreadedExecutor
 
 
 def executor_kind(kind: str | None = None) -> str:
     """Return the executor kind to use: ``kind``, else $COB_ICM_EXECUTOR, else ``events``.
 
+    (``single`` by default on an rclpy without rclpy.experimental.EventsExecutor.)
+
     Raises ValueError naming the accepted kinds for any other value.
     """
     if kind is None:
-        kind = os.environ.get(EXECUTOR_ENV, '').strip() or 'events'
+        kind = os.environ.get(EXECUTOR_ENV, '').strip() or next(iter(EXECUTORS))
     if kind not in EXECUTORS:
         raise ValueError(f'{EXECUTOR_ENV}={kind!r}: the executor must be one of '
                          f'{", ".join(EXECUTORS)}')
