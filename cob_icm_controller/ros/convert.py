@@ -12,12 +12,12 @@ import math
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
+from geometry_msgs.msg import Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+from trajectory_msgs.msg import JointTrajectory
 
 from ..core.base import WheelCommand, WheelState
 
@@ -82,48 +82,12 @@ def twist_msg(twist: Sequence[float]) -> Twist:
     return msg
 
 
-def twist_stamped_msg(twist: Sequence[float], ns: int, frame_id: str) -> TwistStamped:
-    """Return a TwistStamped for (v_x, v_y, omega)."""
-    msg = TwistStamped()
-    msg.header.stamp = time_msg(ns)
-    msg.header.frame_id = frame_id
-    msg.twist = twist_msg(twist)
-    return msg
-
-
-def vector3_stamped_msg(xyz: Sequence[float], ns: int, frame_id: str = '') -> Vector3Stamped:
-    """Return a Vector3Stamped for three values (x = rho, y = phi, z = theta for an ICM)."""
-    msg = Vector3Stamped()
-    msg.header.stamp = time_msg(ns)
-    msg.header.frame_id = frame_id
-    msg.vector.x, msg.vector.y, msg.vector.z = (float(v) for v in xyz[:3])
-    return msg
-
-
 def vector3_array(msg: Vector3Stamped) -> np.ndarray:
     """Return (x, y, z) of a Vector3Stamped."""
     return np.array([msg.vector.x, msg.vector.y, msg.vector.z])
 
 
 # ------------------------------------------------------------------ wheel commands
-def trajectory_msg(cmd: WheelCommand, steer_joints: Sequence[str],
-                   drive_joints: Sequence[str], ns: int) -> JointTrajectory:
-    """Return the one-point JointTrajectory of a wheel command (CONTRACT section 2).
-
-    Steer joints carry steering angle / rate / acceleration; drive joints the integrated
-    drive-motor angle / rate / acceleration.
-    """
-    msg = JointTrajectory()
-    msg.header.stamp = time_msg(ns)
-    msg.joint_names = list(steer_joints) + list(drive_joints)
-    point = JointTrajectoryPoint()
-    point.positions = np.concatenate([cmd.steer_angle, cmd.drive_angle]).tolist()
-    point.velocities = np.concatenate([cmd.steer_rate, cmd.drive_rate]).tolist()
-    point.accelerations = np.concatenate([cmd.steer_accel, cmd.drive_accel]).tolist()
-    msg.points = [point]
-    return msg
-
-
 def _order(names: Sequence[str], steer_joints: Sequence[str],
            drive_joints: Sequence[str], what: str) -> np.ndarray:
     """Return the index into ``names`` of every expected joint (steer then drive).
@@ -201,25 +165,11 @@ def joint_state_msg(state: WheelState, steer_joints: Sequence[str],
     return msg
 
 
-def joint_values(msg: JointState) -> dict[str, tuple[float, float]]:
-    """Return {joint: (position, velocity)} of a JointState (velocity 0.0 when not given).
+def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
+    """Return (names, positions, velocities) of a JointState (velocities 0 when not given).
 
     Raises MessageError when the position or velocity field does not match the names or
     holds a non-finite value.
-    """
-    what = 'joint_states'
-    names = list(msg.name)
-    positions = _values(msg.position, len(names), 'position', what)
-    velocities = _values(msg.velocity, len(names), 'velocity', what, required=False)
-    if velocities is None:
-        velocities = np.zeros(len(names))
-    return {name: (float(p), float(v)) for name, p, v in zip(names, positions, velocities)}
-
-
-def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarray]:
-    """Return (names, positions, velocities) of a JointState, checked as by joint_values.
-
-    Velocities are zeros when not given; the same MessageError as joint_values otherwise.
     """
     what = 'joint_states'
     names = tuple(msg.name)
