@@ -10,7 +10,7 @@ from cob_icm_controller.core.base import BaseConfig, BaseModel, WheelState
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import ControllerConfig, make_controller
 from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
-from cob_icm_controller.core.scenarios import make_scenario
+from cob_icm_controller.core.scenarios import Scenario, make_scenario
 from cob_icm_controller.core.sim import simulate
 
 DT = 0.05
@@ -145,3 +145,18 @@ def test_bad_gain_names_itself():
     from cob_icm_controller.core.controllers import SphereGains
     with pytest.raises(ValueError, match='sphere_clearance'):
         SphereGains(clearance=-1.0)
+
+
+@pytest.mark.parametrize('target', [(0.6, 0.5, 0.3), (0.8, 0.0, 0.8), (0.5, 2.0, -1.0)])
+def test_slip_is_numerical_once_the_icm_is_still(target):
+    # one point per cycle is a quadratic per motor, and along a moving ICM the wheels' exact
+    # angles are not all quadratic in time: while the ICM moves some slip is left (small);
+    # once it stands the wheels agree to rounding error
+    scenario = Scenario('still', np.array([0.0]), np.array([target]), 6.0)
+    result = simulate(scenario, 'sphere')
+    _, slip = result.model.forward(result.log.steer_angle, result.log.steer_rate,
+                                   result.log.drive_rate)
+    assert result.metrics['unsettled_targets'] == 0
+    assert slip[-40:].max() < 1e-12                   # the last 2 s
+    assert slip.max() < 1e-3
+    assert result.metrics['plant_clipped_steps'] == 0
