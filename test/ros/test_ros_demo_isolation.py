@@ -5,6 +5,11 @@ demo's ROS_DOMAIN_ID (one of the test's own), with ROS's default discovery.  The
 started as a console script with no discovery setting of its own, must give the metrics of
 `cob-icm sim`; told to discover on the subnet, it must pick the joystick up (so the
 interference is real).
+
+The same with a foreign ``/clock`` (another simulation starting at time 0 on the same
+domain): two of the three 2-hour soaks that stalled had such a message in their bag just
+before the stall.  Isolated, the demo never sees it; exposed, the foreign time pulls a
+node's clock back behind its lockstep step, and the demo's /clock resend gets it going.
 """
 
 from __future__ import annotations
@@ -24,6 +29,7 @@ import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from rosgraph_msgs.msg import Clock
 
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
@@ -33,9 +39,11 @@ pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
 
 
-@pytest.fixture
-def joystick():
-    """Publish a sideways Twist on cmd_vel/joy at 50 Hz on a domain of this test's own."""
+def _foreign(node_name: str, make_publisher):
+    """Run a node on a domain of this test's own with the default discovery; yield the id.
+
+    ``make_publisher(node)`` creates its publisher and timer.
+    """
     domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
     old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
@@ -48,11 +56,8 @@ def joystick():
             del os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE']
         else:
             os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = old
-    node = rclpy.create_node('foreign_joystick', context=ctx)
-    pub = node.create_publisher(Twist, 'cmd_vel/joy', QOS)
-    msg = Twist()
-    msg.linear.y = 0.3
-    node.create_timer(0.02, lambda: pub.publish(msg))
+    node = rclpy.create_node(node_name, context=ctx)
+    make_publisher(node)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     stop = threading.Event()
@@ -70,6 +75,26 @@ def joystick():
         executor.shutdown(timeout_sec=0.1)
         node.destroy_node()
         rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def joystick():
+    """Publish a sideways Twist on cmd_vel/joy at 50 Hz on a domain of this test's own."""
+    def make(node):
+        pub = node.create_publisher(Twist, 'cmd_vel/joy', QOS)
+        msg = Twist()
+        msg.linear.y = 0.3
+        node.create_timer(0.02, lambda: pub.publish(msg))
+    yield from _foreign('foreign_joystick', make)
+
+
+@pytest.fixture
+def foreign_clock():
+    """Publish /clock = 0 (a simulation just starting) at 2 Hz on a domain of this test's own."""
+    def make(node):
+        pub = node.create_publisher(Clock, '/clock', QOS)
+        node.create_timer(0.5, lambda: pub.publish(Clock()))
+    yield from _foreign('foreign_sim', make)
 
 
 def _demo(tmp_path, domain_id: int, discovery: str | None) -> dict:
@@ -95,3 +120,16 @@ def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystic
     exposed = _demo(tmp_path, joystick, 'SUBNET')
     assert abs(exposed['rms_twist_error'] - reference['rms_twist_error']) \
         > 0.2 * reference['rms_twist_error']
+
+
+def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreign_clock):
+    reference = simulate(make_scenario('fig8'), 'paper').metrics
+    isolated = _demo(tmp_path, foreign_clock, None)
+    assert isolated['clock_resends'] == 0
+    assert isolated['rms_twist_error'] == pytest.approx(reference['rms_twist_error'],
+                                                        rel=1e-9)
+    # open to the machine's traffic the foreign time pulls the nodes' clocks back; the
+    # lockstep would wait for ever without the resend
+    exposed = _demo(tmp_path, foreign_clock, 'SUBNET')
+    assert exposed['clock_resends'] >= 1
+    assert exposed['steer_rate_violations'] == 0 and exposed['drive_rate_violations'] == 0
