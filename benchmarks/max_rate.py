@@ -1,7 +1,10 @@
 """Highest control rate icm_controller sustains, and its CPU share at 20 Hz.
 
 Run: cd /work/main && ./run python benchmarks/max_rate.py [--window S] [--rates 50,100,...]
-[--executor events|single]
+[--executor events|single] [--cpu-window S] [--parts 1,2,3] [--repeat N]
+
+``--parts`` picks the parts to run (default all three); ``--repeat`` runs part 2 N times
+(its figures wobble with the machine's other load: compare within one run).
 
 Part 1, sustained rate (in-process, wall clock, ROS_AUTOMATIC_DISCOVERY_RANGE=OFF):
 icm_controller (config/cob3.yaml with rate_hz overridden) and fake_base (config/cob3.yaml,
@@ -263,27 +266,57 @@ def main() -> None:
     parser.add_argument('--cpu-window', type=float, default=10.0)
     parser.add_argument('--executor', choices=list(EXECUTORS), default=None,
                         help="default: run_main's ($COB_ICM_EXECUTOR, else events)")
+    parser.add_argument('--parts', default='1,2,3',
+                        help='parts to run, e.g. 2 (CPU share of the processes only)')
+    parser.add_argument('--repeat', type=int, default=1, help='runs of part 2')
     args = parser.parse_args()
+    parts = {int(p) for p in args.parts.split(',')}
     rates = [float(r) for r in args.rates.split(',')]
     kind = executor_kind(args.executor)
     os.environ['COB_ICM_EXECUTOR'] = kind            # the processes of part 2 too
     print(f'load average before the run: {os.getloadavg()[0]:.2f} ({os.cpu_count()} CPUs); '
           f'executor: {EXECUTORS[kind].__name__} ({kind})')
 
-    context = Context()
-    rclpy.init(args=[], context=context)
-    try:
-        results = [sustained(context, rate, args.window, kind) for rate in rates]
-        floors = [bare(context, rate, args.window, kind) for rate in rates]
-        inproc = {kind.__name__: inprocess_cpu(context, args.cpu_window, kind)
-                  for kind in (SingleThreadedExecutor, EventsExecutor)}
-    finally:
-        rclpy.try_shutdown(context=context)
-    multi, multi_wall = multiprocess_cpu(args.cpu_window)
+    results = floors = inproc = None
+    if parts & {1, 3}:
+        context = Context()
+        rclpy.init(args=[], context=context)
+        try:
+            if 1 in parts:
+                results = [sustained(context, rate, args.window, kind) for rate in rates]
+                floors = [bare(context, rate, args.window, kind) for rate in rates]
+            if 3 in parts:
+                inproc = {kind.__name__: inprocess_cpu(context, args.cpu_window, kind)
+                          for kind in (SingleThreadedExecutor, EventsExecutor)}
+        finally:
+            rclpy.try_shutdown(context=context)
+    multis = [multiprocess_cpu(args.cpu_window) for _ in range(args.repeat)] \
+        if 2 in parts else []
 
+    if results is not None:
+        print_sustained(results, floors, rates, args.window, kind)
+    for multi, multi_wall in multis:
+        print()
+        print(f'CPU share at 20 Hz, % of one core, separate processes (/proc/<pid>/stat, '
+              f'{multi_wall:.1f} s):')
+        for name, share in multi.items():
+            print(f'  {name:<28}{share:>6.2f} %')
+        own = multi['icm_controller (20 Hz)'] - multi['idle rclpy node']
+        print(f'  {"controller - idle node":<28}{own:>6.2f} %')
+    if inproc is not None:
+        print(f'CPU share at 20 Hz, % of one core, one process (time.process_time, '
+              f'{args.cpu_window:g} s each):')
+        print(f'  {"executor":<28}{"controller + fake base":>24}{"fake base alone":>17}'
+              f'{"difference (controller)":>25}')
+        for name, (both, fake) in inproc.items():
+            print(f'  {name:<28}{both:>22.2f} %{fake:>15.2f} %{both - fake:>23.2f} %')
+
+
+def print_sustained(results, floors, rates, window, kind) -> None:
+    """Print part 1's table."""
     print()
     print(f'Sustained rate: controller + fake base (100 Hz), one {EXECUTORS[kind].__name__}, '
-          f'{args.window:g} s per rate')
+          f'{window:g} s per rate')
     print(f'{"rate Hz":>8}{"expected":>10}{"cycles":>8}{"received":>10}{"missed %":>10}'
           f'{"cycle med us":>14}{"cycle p99 us":>14}{"interval p99 ms":>17}'
           f'{"busy %":>8}{"proc CPU %":>12}  {"<1 % missed":>11}')
@@ -306,20 +339,6 @@ def main() -> None:
               f'{f["cpu"] / f["wall"] * 100.0:>12.1f}  {"yes" if missed < 1.0 else "NO":>11}')
     print(f'highest rate tried with under 1 % missed: {best:g} Hz' if best else
           'no rate tried had under 1 % missed')
-
-    print()
-    print(f'CPU share at 20 Hz, % of one core, separate processes (/proc/<pid>/stat, '
-          f'{multi_wall:.1f} s):')
-    for name, share in multi.items():
-        print(f'  {name:<28}{share:>6.2f} %')
-    own = multi['icm_controller (20 Hz)'] - multi['idle rclpy node']
-    print(f'  {"controller - idle node":<28}{own:>6.2f} %')
-    print(f'CPU share at 20 Hz, % of one core, one process (time.process_time, '
-          f'{args.cpu_window:g} s each):')
-    print(f'  {"executor":<28}{"controller + fake base":>24}{"fake base alone":>17}'
-          f'{"difference (controller)":>25}')
-    for kind, (both, fake) in inproc.items():
-        print(f'  {kind:<28}{both:>22.2f} %{fake:>15.2f} %{both - fake:>23.2f} %')
 
 
 if __name__ == '__main__':

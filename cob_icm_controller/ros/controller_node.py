@@ -14,7 +14,11 @@ Each cycle fills message objects built once (joint names, frame ids and the diag
 keys are set at start-up and when a parameter change rebuilds the core); icm_state,
 icm_target, cmd_vel_active and diagnostics are only filled and published while something
 subscribes to them (a message without a subscriber is delivered to nobody; counted by the
-middleware's matched subscriptions).  wheel_commands is published every cycle.
+middleware's matched subscriptions).  wheel_commands is published every cycle, as the CDR
+bytes rclpy's serializer wrote for that message once, with the cycle's stamp and set points
+packed in (see ``_trajectory_layout``); joint_states are taken as bytes too (a raw
+subscription) and read by :class:`~cob_icm_controller.ros.convert.JointStateReader`, no
+message object built: the same messages on the wire, a fraction of the CPU time.
 
 Arbitration: the freshest Twist of the highest-priority source younger than
 ``command_timeout`` is the target.  With no fresh source the target is rho = 0 with the last
@@ -46,14 +50,17 @@ from __future__ import annotations
 import array
 from dataclasses import dataclass
 import math
+import struct
 import time
 from typing import Sequence
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 import numpy as np
+from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import serialize_message
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -183,17 +190,37 @@ def select_source(sources: Sequence[Source], now_ns: int, timeout_ns: int) -> So
 
 
 class JointFeedback:
-    """The latest measured position and velocity of every wheel joint, merged by name."""
+    """The latest measured position and velocity of every wheel joint, merged by name.
+
+    Kept in plain lists (a message's few values are set one by one, cheaper than numpy's
+    item assignment); ``position``, ``velocity`` and ``received_ns`` give numpy copies.
+    """
 
     def __init__(self, steer_joints: Sequence[str], drive_joints: Sequence[str]) -> None:
         """Start with nothing measured."""
         self.names = list(steer_joints) + list(drive_joints)
         self._index = {name: i for i, name in enumerate(self.names)}
         self._n = len(steer_joints)
-        self.position = np.full(len(self.names), np.nan)
-        self.velocity = np.zeros(len(self.names))
-        self.received_ns = np.full(len(self.names), -1, dtype=np.int64)
-        self._maps: dict[tuple[str, ...], tuple[np.ndarray, np.ndarray]] = {}
+        self._position = [math.nan] * len(self.names)
+        self._velocity = [0.0] * len(self.names)
+        self._received_ns = [-1] * len(self.names)
+        self._complete = not self.names
+        self._pairs: dict[tuple[str, ...], tuple[tuple[int, int], ...]] = {}
+
+    @property
+    def position(self) -> np.ndarray:
+        """Return the latest measured positions (rad; nan: never measured)."""
+        return np.array(self._position, dtype=float)
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """Return the latest measured velocities (rad/s; 0: never measured)."""
+        return np.array(self._velocity, dtype=float)
+
+    @property
+    def received_ns(self) -> np.ndarray:
+        """Return when each joint was last measured (node clock, ns; -1: never)."""
+        return np.array(self._received_ns, dtype=np.int64)
 
     def update(self, values: dict, now_ns: int) -> bool:
         """Take {joint: (position, velocity)}; return whether a wheel joint was in it."""
@@ -201,60 +228,70 @@ class JointFeedback:
         for name, (position, velocity) in values.items():
             i = self._index.get(name)
             if i is not None:
-                self.position[i] = position
-                self.velocity[i] = velocity
-                self.received_ns[i] = now_ns
+                self._position[i] = float(position)
+                self._velocity[i] = float(velocity)
+                self._received_ns[i] = int(now_ns)
                 hit = True
+        if hit and not self._complete:
+            self._complete = min(self._received_ns) >= 0
         return hit
 
     def update_arrays(self, names: Sequence[str], position: np.ndarray, velocity: np.ndarray,
                       now_ns: int) -> bool:
-        """Take a message's names and values as arrays; the same as :meth:`update`.
+        """Take a message's names and values as arrays; the same as :meth:`update`."""
+        key = names if type(names) is tuple else tuple(names)
+        return self.update_values(key, np.asarray(position, dtype=float).tolist(),
+                                  np.asarray(velocity, dtype=float).tolist(), now_ns)
 
-        Which message entry goes to which wheel joint is worked out once per list of names
+    def update_values(self, names: tuple[str, ...], position: Sequence[float],
+                      velocity: Sequence[float], now_ns: int) -> bool:
+        """Take a message's names and values (sequences of floats); as :meth:`update`.
+
+        Which message entry goes to which wheel joint is worked out once per tuple of names
         (a repeated name: its last entry counts, as in a dict).
         """
-        key = names if type(names) is tuple else tuple(names)
-        found = self._maps.get(key)
-        if found is None:
-            pairs = {}
-            for k, name in enumerate(key):
+        pairs = self._pairs.get(names)
+        if pairs is None:
+            found = {}
+            for k, name in enumerate(names):
                 i = self._index.get(name)
                 if i is not None:
-                    pairs[i] = k
-            found = (np.array(list(pairs.values()), dtype=int),
-                     np.array(list(pairs.keys()), dtype=int))
-            if len(self._maps) < 16:
-                self._maps[key] = found
-        src, dst = found
-        if not len(dst):
+                    found[i] = k
+            pairs = tuple(found.items())
+            if len(self._pairs) < 16:
+                self._pairs[names] = pairs
+        if not pairs:
             return False
-        self.position[dst] = position[src]
-        self.velocity[dst] = velocity[src]
-        self.received_ns[dst] = now_ns
+        pos, vel, rec = self._position, self._velocity, self._received_ns
+        for i, k in pairs:
+            pos[i] = position[k]
+            vel[i] = velocity[k]
+            rec[i] = now_ns
+        if not self._complete:
+            self._complete = min(rec) >= 0
         return True
 
     @property
     def complete(self) -> bool:
         """Return whether every wheel joint has been measured."""
-        return bool(np.all(self.received_ns >= 0))
+        return self._complete
 
     def stale(self, now_ns: int, timeout: float) -> list[str]:
         """Return the joints not measured for ``timeout`` s or longer (or never)."""
         limit = now_ns - int(round(timeout * 1e9))
-        return [name for name, t in zip(self.names, self.received_ns) if t < 0 or t <= limit]
+        return [name for name, t in zip(self.names, self._received_ns) if t < 0 or t <= limit]
 
     def age(self, now_ns: int) -> float:
         """Return how old (s) the oldest joint's measurement is (inf when one is missing)."""
-        if not self.complete:
+        if not self._complete:
             return math.inf
-        return (now_ns - int(self.received_ns.min())) * 1e-9
+        return (now_ns - min(self._received_ns)) * 1e-9
 
     def state(self) -> WheelState:
         """Return the measured wheel states."""
-        n = self._n
-        return WheelState(self.position[:n].copy(), self.velocity[:n].copy(),
-                          self.position[n:].copy(), self.velocity[n:].copy())
+        n, pos, vel = self._n, self._position, self._velocity
+        return WheelState(np.array(pos[:n]), np.array(vel[:n]),
+                          np.array(pos[n:]), np.array(vel[n:]))
 
 
 # ------------------------------------------------------------------------ the node
@@ -264,6 +301,48 @@ def _fill_vector3(msg: Vector3Stamped, xyz, sec: int, nanosec: int) -> None:
     stamp.sec, stamp.nanosec = sec, nanosec
     vector = msg.vector
     vector.x, vector.y, vector.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
+
+
+#: stamp and values that mark where a wheel_commands message keeps them in its CDR bytes
+_SEC_MARK, _NANOSEC_MARK = 0x5EC0DE01, 0x3ADE0DE5
+_STAMP = struct.Struct('<iI')            # builtin_interfaces/Time: int32 sec, uint32 nanosec
+
+
+def _trajectory_layout(traj: JointTrajectory, point: JointTrajectoryPoint):
+    """Return where the CDR bytes of a wheel_commands message hold its stamp and values.
+
+    rclpy's serializer writes the message once, with marker values; each cycle then packs
+    its stamp and 3 x n values into those bytes at the markers' places and publishes them
+    (what publishing the message object would send, at a fraction of the cost: about 17 us
+    for rclpy's conversion of the message, 3 for publishing bytes).  Returns (bytearray,
+    stamp offset, struct.Struct of n doubles, offsets of the positions, velocities and
+    accelerations), or None when the bytes are not little-endian plain CDR or a marker is
+    not found exactly once (the message object is then published).
+    """
+    n = len(traj.joint_names)
+    marks = [(1.0 + k / 64.0) * 2.0 ** -1000 for k in range(3 * n)]
+    traj.header.stamp.sec, traj.header.stamp.nanosec = _SEC_MARK, _NANOSEC_MARK
+    point.positions = array.array('d', marks[:n])
+    point.velocities = array.array('d', marks[n:2 * n])
+    point.accelerations = array.array('d', marks[2 * n:])
+    duration = point.time_from_start
+    kept = duration.sec, duration.nanosec
+    # the message's last field marks its end: serialize_message's buffer can be longer
+    # than the message (4 bytes more here), and a reader checking the size refuses that
+    duration.sec, duration.nanosec = _SEC_MARK + 1, _NANOSEC_MARK + 1
+    raw = serialize_message(traj)
+    duration.sec, duration.nanosec = kept
+    stamp = _STAMP.pack(_SEC_MARK, _NANOSEC_MARK)
+    last = _STAMP.pack(_SEC_MARK + 1, _NANOSEC_MARK + 1)
+    values = struct.Struct(f'<{n}d')
+    blocks = [values.pack(*marks[k * n:(k + 1) * n]) for k in range(3)]
+    if not n or raw[:4] != b'\x00\x01\x00\x00' \
+            or any(raw.count(b) != 1 for b in (stamp, last, *blocks)):
+        return None
+    end = raw.find(last) + len(last)
+    buf = bytearray(raw[:end])
+    _STAMP.pack_into(buf, end - len(last), *kept)
+    return buf, raw.find(stamp), values, tuple(raw.find(b) for b in blocks)
 
 
 class IcmControllerNode(Node):
@@ -284,6 +363,15 @@ class IcmControllerNode(Node):
         values = declare(self, CONTROLLER)
         self.settings = build_or_raise(build_settings, values)
         s = self.settings
+        # the node clock, read as the system clock (time.time_ns, the CLOCK_REALTIME rcl's
+        # ROS time reads) while no simulated time overrides it: rclpy's Clock.now() costs
+        # some us, at 100 joint_states a second; a clock change (use_sim_time set or unset)
+        # is noted by a jump callback, called as rclpy switches the override
+        self._clock = self.get_clock()
+        self._sim_time = self._clock.ros_time_is_active
+        self._clock_jumps = self._clock.create_jump_callback(
+            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
+            post_callback=self._on_clock_change)
         self.controller = s.make_controller()
         self.feedback = JointFeedback(s.base.steer_joints, s.base.drive_joints)
         self.started = False                      # reset from joint_states done
@@ -307,8 +395,11 @@ class IcmControllerNode(Node):
             self.create_subscription(Twist, src.topic,
                                      lambda msg, src=src: self._on_twist(src, msg), QOS)
             for src in self.sources]
+        # joint_states arrive as serialized bytes (raw): read by convert.JointStateReader,
+        # no message object built (the most of this node's own CPU time at 100 Hz)
+        self._read_joint_state = convert.JointStateReader()
         self._joint_sub = self.create_subscription(JointState, 'joint_states',
-                                                   self._on_joint_states, QOS)
+                                                   self._on_joint_states, QOS, raw=True)
         self.wheel_commands_pub = self.create_publisher(JointTrajectory, 'wheel_commands', QOS)
         self.icm_state_pub = self.create_publisher(Vector3Stamped, 'icm_state', QOS)
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
@@ -322,6 +413,15 @@ class IcmControllerNode(Node):
             + ', '.join(f'{t} ({p})' for t, p in zip(s.sources, s.priorities)))
 
     # ----------------------------------------------------------------- callbacks
+    def _on_clock_change(self, jump) -> None:
+        self._sim_time = self._clock.ros_time_is_active
+
+    def _now_ns(self) -> int:
+        """Return the node clock's time (ns): the same as ``get_clock().now().nanoseconds``."""
+        if self._sim_time:
+            return self._clock.now().nanoseconds
+        return time.time_ns()
+
     def _on_twist(self, source: Source, msg: Twist) -> None:
         try:
             twist, _ = convert.bounded_twist(convert.twist_array(msg))
@@ -336,18 +436,22 @@ class IcmControllerNode(Node):
         source.received += 1
         source.unchecked = True
 
-    def _on_joint_states(self, msg: JointState) -> None:
+    def _on_joint_states(self, msg: bytes | JointState) -> None:
+        """Merge one JointState (serialized, as the raw subscription gives it, or a message)."""
         try:
-            names, position, velocity = convert.joint_arrays(msg)
+            if type(msg) is bytes:
+                names, position, velocity = self._read_joint_state(msg)
+            else:
+                names, position, velocity = convert.joint_arrays(msg)
+                position, velocity = position.tolist(), velocity.tolist()
         except convert.MessageError as exc:
             self.rejected_joint_states += 1
             self.get_logger().warning(f'refused {exc}', throttle_duration_sec=1.0)
             return
-        self.feedback.update_arrays(names, position, velocity,
-                                    self.get_clock().now().nanoseconds)
+        self.feedback.update_values(names, position, velocity, self._now_ns())
 
     def _on_cycle(self) -> None:
-        now_ns = self.get_clock().now().nanoseconds
+        now_ns = self._now_ns()
         last = self.last_cycle_ns
         if last is not None and 0 <= now_ns - last < 0.5e9 / self.settings.rate_hz:
             # never two cycles within half a period: under a message flood the executor's
@@ -439,6 +543,7 @@ class IcmControllerNode(Node):
         point = JointTrajectoryPoint()
         traj.points = [point]
         self._trajectory_msg, self._trajectory_point = traj, point
+        self._trajectory_layout = _trajectory_layout(traj, point)
         self._icm_state_msg = Vector3Stamped()
         self._icm_target_msg = Vector3Stamped()
         self._cmd_vel_active_msg = TwistStamped()
@@ -450,14 +555,27 @@ class IcmControllerNode(Node):
         self._diagnostic_array = DiagnosticArray(status=[self._diagnostic_status])
 
     def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
-        msg, point = self._trajectory_msg, self._trajectory_point
-        stamp = msg.header.stamp
-        stamp.sec, stamp.nanosec = divmod(int(now_ns), 1_000_000_000)
-        point.positions = array.array('d', cmd.steer_angle.tolist() + cmd.drive_angle.tolist())
-        point.velocities = array.array('d', cmd.steer_rate.tolist() + cmd.drive_rate.tolist())
-        point.accelerations = array.array('d', cmd.steer_accel.tolist()
-                                          + cmd.drive_accel.tolist())
-        self.wheel_commands_pub.publish(msg)
+        layout = self._trajectory_layout
+        sec, nanosec = divmod(int(now_ns), 1_000_000_000)
+        if layout is not None and -2**31 <= sec < 2**31:
+            buf, stamp_at, values, at = layout
+            _STAMP.pack_into(buf, stamp_at, sec, nanosec)
+            pack_into = values.pack_into
+            pack_into(buf, at[0], *cmd.steer_angle.tolist(), *cmd.drive_angle.tolist())
+            pack_into(buf, at[1], *cmd.steer_rate.tolist(), *cmd.drive_rate.tolist())
+            pack_into(buf, at[2], *cmd.steer_accel.tolist(), *cmd.drive_accel.tolist())
+            self.wheel_commands_pub.publish(bytes(buf))
+        else:
+            msg, point = self._trajectory_msg, self._trajectory_point
+            stamp = msg.header.stamp
+            stamp.sec, stamp.nanosec = sec, nanosec
+            point.positions = array.array('d', cmd.steer_angle.tolist()
+                                          + cmd.drive_angle.tolist())
+            point.velocities = array.array('d', cmd.steer_rate.tolist()
+                                           + cmd.drive_rate.tolist())
+            point.accelerations = array.array('d', cmd.steer_accel.tolist()
+                                              + cmd.drive_accel.tolist())
+            self.wheel_commands_pub.publish(msg)
         self.last_command = cmd
         self.last_command_stamp_ns = now_ns
         self.commands_published += 1

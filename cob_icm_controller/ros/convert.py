@@ -8,13 +8,16 @@ its joints differently still works.  Functions that read a message raise
 from __future__ import annotations
 
 import functools
+from itertools import repeat
 import math
+import struct
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -178,6 +181,130 @@ def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarr
     if velocities is None:
         velocities = np.zeros(len(names))
     return names, positions, velocities
+
+
+_isfinite = math.isfinite
+_U32 = struct.Struct('<I').unpack_from
+_DOUBLES: dict[int, struct.Struct] = {}
+
+
+class _Undecided(Exception):
+    """The fast CDR reader does not take this message (rclpy's deserializer is asked)."""
+
+
+def _cdr_doubles(raw: bytes, off: int) -> tuple[tuple[float, ...], int]:
+    """Return a CDR sequence<double> at ``off`` (raw offset) and the offset after it."""
+    (count,) = _U32(raw, off)
+    off += 4
+    if not count:
+        return (), off
+    if count * 8 > len(raw):
+        raise _Undecided
+    off += -(off - 4) % 8              # doubles are aligned to 8 within the CDR payload
+    fmt = _DOUBLES.get(count)
+    if fmt is None:
+        fmt = struct.Struct(f'<{count}d')
+        if len(_DOUBLES) < 64:
+            _DOUBLES[count] = fmt
+    return fmt.unpack_from(raw, off), off + 8 * count
+
+
+class JointStateReader:
+    """Read serialized JointStates (a raw subscription's bytes) as :func:`joint_arrays` does.
+
+    ``reader(raw)`` returns (names, positions, velocities), the values as plain sequences of
+    floats (velocities 0 when not given), and raises MessageError as :func:`joint_arrays`
+    does, and for bytes that are no JointState.  Little-endian plain CDR (XCDR1, what Fast
+    DDS sends on this kind of machine) is read here without building the message object (a
+    few us instead of the 30-60 of rclpy's deserializer and the message's field setters);
+    anything else goes through ``rclpy.serialization.deserialize_message``.
+
+    A driver sends the same joint names every time: the bytes of the last name list read
+    at a given offset are kept with the names they hold, and a message whose bytes there are
+    the same (byte for byte, padding included) takes those names without decoding them.
+    """
+
+    def __init__(self) -> None:
+        """Start with no name list known."""
+        self._names: dict[int, tuple[bytes, tuple[str, ...]]] = {}
+
+    def __call__(self, raw: bytes) -> tuple[tuple[str, ...], Sequence[float], Sequence[float]]:
+        """Return (names, positions, velocities) of one serialized JointState."""
+        what = 'joint_states'
+        try:
+            names, position, velocity = self._read_cdr(raw)
+        except _Undecided:
+            try:
+                msg = deserialize_message(raw, JointState)
+            except Exception as exc:      # noqa: BLE001 - rclpy raises plain exceptions here
+                text = ' '.join(str(exc).split()) or type(exc).__name__
+                raise MessageError(f'{what}: undecodable message ({len(raw)} bytes: '
+                                   f'{text})') from None
+            names, position, velocity = tuple(msg.name), msg.position, msg.velocity
+        count = len(names)
+        if len(position) != count:
+            raise MessageError(f'{what}: position has {len(position)} values for {count} '
+                               f'joints')
+        if not all(map(_isfinite, position)):
+            raise MessageError(f'{what}: position has a non-finite value')
+        if not velocity:
+            velocity = (0.0,) * count
+        elif len(velocity) != count:
+            raise MessageError(f'{what}: velocity has {len(velocity)} values for {count} '
+                               f'joints')
+        elif not all(map(_isfinite, velocity)):
+            raise MessageError(f'{what}: velocity has a non-finite value')
+        return names, position, velocity
+
+    def _read_cdr(self, raw: bytes) -> tuple[tuple[str, ...], tuple[float, ...],
+                                             tuple[float, ...]]:
+        """Read (name, position, velocity) of a JointState in little-endian plain CDR.
+
+        Any other encoding (big-endian, XCDR2) or anything unexpected raises
+        :class:`_Undecided`.  Offsets are into ``raw``; CDR aligns within the payload that
+        follows the 4-byte encapsulation header.
+        """
+        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
+            raise _Undecided
+        u32 = _U32
+        try:
+            # payload: header.stamp (int32 sec, uint32 nanosec), header.frame_id, name, ...
+            (length,) = u32(raw, 12)
+            off = 16 + length
+            off += -off % 4
+            known = self._names.get(off)
+            if known is not None and raw.startswith(known[0], off):
+                names = known[1]
+                off += len(known[0])
+            else:
+                start = off
+                (count,) = u32(raw, off)
+                off += 4
+                if count * 5 > len(raw):
+                    raise _Undecided
+                read = []
+                for _ in repeat(None, count):
+                    off += -off % 4
+                    (length,) = u32(raw, off)
+                    first, end = off + 4, off + 3 + length
+                    if not length or raw[end] != 0 or raw.find(0, first, end) != -1:
+                        raise _Undecided       # no terminating NUL, or an embedded one
+                    read.append(raw[first:end].decode())
+                    off = end + 1
+                names = tuple(read)
+                if known is not None or len(self._names) < 16:
+                    self._names[start] = (raw[start:off], names)
+            off += -off % 4
+            position, off = _cdr_doubles(raw, off)
+            off += -off % 4
+            velocity, off = _cdr_doubles(raw, off)
+            off += -off % 4
+            _, off = _cdr_doubles(raw, off)        # effort: read only to check the length
+        except (struct.error, IndexError, UnicodeDecodeError):
+            raise _Undecided from None
+        if off > len(raw):
+            raise _Undecided
+        return names, position, velocity
 
 
 def wheel_state(msg: JointState, steer_joints: Sequence[str],
