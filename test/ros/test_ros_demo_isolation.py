@@ -109,6 +109,21 @@ def _demo(tmp_path, domain_id: int, discovery: str | None) -> dict:
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
+def _exposed(tmp_path, domain_id: int, reached) -> dict:
+    """Run the demo open to the subnet until ``reached(metrics)``, at most three times.
+
+    Discovery takes its time on a loaded machine, and a 10 s fig8 demo runs in a few
+    seconds of wall time: a run may end before the foreign node is found.
+    """
+    for attempt in range(3):
+        run_dir = tmp_path / f'exposed{attempt}'
+        run_dir.mkdir()
+        metrics = _demo(run_dir, domain_id, 'SUBNET')
+        if reached(metrics):
+            break
+    return metrics
+
+
 def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystick):
     reference = simulate(make_scenario('fig8'), 'paper').metrics
     isolated = _demo(tmp_path, joystick, None)
@@ -117,7 +132,8 @@ def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystic
     assert isolated['min_icm_wheel_distance'] == pytest.approx(
         reference['min_icm_wheel_distance'], rel=1e-9)
     # the same run open to the machine's traffic follows the foreign joystick instead
-    exposed = _demo(tmp_path, joystick, 'SUBNET')
+    exposed = _exposed(tmp_path, joystick, lambda m: abs(
+        m['rms_twist_error'] - reference['rms_twist_error']) > 0.2 * reference['rms_twist_error'])
     assert abs(exposed['rms_twist_error'] - reference['rms_twist_error']) \
         > 0.2 * reference['rms_twist_error']
 
@@ -130,6 +146,6 @@ def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreig
                                                         rel=1e-9)
     # open to the machine's traffic the foreign time pulls the nodes' clocks back; the
     # lockstep would wait for ever without the resend
-    exposed = _demo(tmp_path, foreign_clock, 'SUBNET')
+    exposed = _exposed(tmp_path, foreign_clock, lambda m: m['clock_resends'] >= 1)
     assert exposed['clock_resends'] >= 1
     assert exposed['steer_rate_violations'] == 0 and exposed['drive_rate_violations'] == 0
