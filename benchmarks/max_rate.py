@@ -179,18 +179,30 @@ IDLE_NODE = ('import sys; from rclpy.node import Node; '
              "lambda c: [Node('idle_node', context=c)]))")
 
 
-def multiprocess_cpu(window: float) -> dict:
-    """CPU share (% of one core) of controller, fake_base, idle node as separate processes."""
+def multiprocess_cpu(window: float, controller: str | None = None,
+                     driving: bool = False) -> dict:
+    """CPU share (% of one core) of controller, fake_base, idle node as separate processes.
+
+    ``controller`` overrides config/cob3.yaml's controller (paper) for icm_controller; with
+    ``driving`` a scenario_player process publishes the random scenario (a new target every
+    0.5 s, looped) on cmd_vel, so that the controller drives instead of holding the base at
+    rest.
+    """
     bindir = Path(sys.executable).parent
     env = dict(os.environ)
     env['ROS_DOMAIN_ID'] = str(100 + os.getpid() % 100)
     env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     params = ['--ros-args', '--params-file', str(CONFIG)]
     commands = {
-        'icm_controller (20 Hz)': [str(bindir / 'icm_controller'), *params],
+        'icm_controller (20 Hz)': [str(bindir / 'icm_controller'), *params,
+                                   *(['-p', f'controller:={controller}'] if controller else [])],
         'fake_base (100 Hz)': [str(bindir / 'fake_base'), *params],
         'idle rclpy node': [sys.executable, '-c', IDLE_NODE],
     }
+    if driving:
+        commands['scenario_player (20 Hz)'] = [
+            str(bindir / 'scenario_player'), '--ros-args', '-p', 'scenario:=random',
+            '-p', 'loop:=true']
     procs = {name: subprocess.Popen(cmd, env=env, stdout=subprocess.PIPE,
                                     stderr=subprocess.STDOUT, text=True, cwd=REPO)
              for name, cmd in commands.items()}
@@ -269,6 +281,10 @@ def main() -> None:
     parser.add_argument('--parts', default='1,2,3',
                         help='parts to run, e.g. 2 (CPU share of the processes only)')
     parser.add_argument('--repeat', type=int, default=1, help='runs of part 2')
+    parser.add_argument('--controller', choices=('paper', 'direct', 'sphere'), default=None,
+                        help="part 2's icm_controller core (default: config/cob3.yaml's)")
+    parser.add_argument('--driving', action='store_true',
+                        help='part 2 with a scenario_player driving the random scenario')
     args = parser.parse_args()
     parts = {int(p) for p in args.parts.split(',')}
     rates = [float(r) for r in args.rates.split(',')]
@@ -290,7 +306,8 @@ def main() -> None:
                           for kind in (SingleThreadedExecutor, EventsExecutor)}
         finally:
             rclpy.try_shutdown(context=context)
-    multis = [multiprocess_cpu(args.cpu_window) for _ in range(args.repeat)] \
+    multis = [multiprocess_cpu(args.cpu_window, args.controller, args.driving)
+              for _ in range(args.repeat)] \
         if 2 in parts else []
 
     if results is not None:
@@ -298,7 +315,8 @@ def main() -> None:
     for multi, multi_wall in multis:
         print()
         print(f'CPU share at 20 Hz, % of one core, separate processes (/proc/<pid>/stat, '
-              f'{multi_wall:.1f} s):')
+              f'{multi_wall:.1f} s; controller {args.controller or "from config/cob3.yaml"}, '
+              f'{"driving the random scenario" if args.driving else "base at rest"}):')
         for name, share in multi.items():
             print(f'  {name:<28}{share:>6.2f} %')
         own = multi['icm_controller (20 Hz)'] - multi['idle rclpy node']

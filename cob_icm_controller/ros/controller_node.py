@@ -71,7 +71,7 @@ from ..core.controllers import Controller, ControllerConfig, SphereController, m
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
-from .runtime import QOS, parameter_list, run_main
+from .runtime import QOS, LogThrottle, parameter_list, run_main
 
 NODE_NAME = 'icm_controller'
 
@@ -358,8 +358,10 @@ class IcmControllerNode(Node):
         unusable parameter.
         """
         super().__init__(node_name, context=context, namespace=namespace,
-                         parameter_overrides=parameter_list(overrides),
+                         parameter_overrides=parameter_list(overrides, context),
                          **node_options)
+        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        self._throttle = LogThrottle(1.0)
         values = declare(self, CONTROLLER)
         self.settings = build_or_raise(build_settings, values)
         s = self.settings
@@ -427,9 +429,9 @@ class IcmControllerNode(Node):
             twist, _ = convert.bounded_twist(convert.twist_array(msg))
         except convert.MessageError as exc:
             source.rejected += 1
-            self.get_logger().warning(f'{source.topic}: refused {exc} '
-                                      f'({source.rejected} refused so far)',
-                                      throttle_duration_sec=1.0)
+            if self._throttle('twist refused'):
+                self.get_logger().warning(f'{source.topic}: refused {exc} '
+                                          f'({source.rejected} refused so far)')
             return
         source.twist = twist
         source.received_ns = self.get_clock().now().nanoseconds
@@ -446,7 +448,8 @@ class IcmControllerNode(Node):
                 position, velocity = position.tolist(), velocity.tolist()
         except convert.MessageError as exc:
             self.rejected_joint_states += 1
-            self.get_logger().warning(f'refused {exc}', throttle_duration_sec=1.0)
+            if self._throttle('joint_states refused'):
+                self.get_logger().warning(f'refused {exc}')
             return
         self.feedback.update_values(names, position, velocity, self._now_ns())
 
@@ -487,10 +490,11 @@ class IcmControllerNode(Node):
             source.unchecked = False
             if limited[0] < target[0]:
                 source.limited += 1
-                self.get_logger().warning(
-                    f'{source.topic}: Twist beyond the base\'s limits (rho {target[0]:.3g} m/s), '
-                    f'scaled down along its direction to rho {limited[0]:.3g} m/s '
-                    f'({source.limited} so far)', throttle_duration_sec=1.0)
+                if self._throttle('twist limited'):
+                    self.get_logger().warning(
+                        f'{source.topic}: Twist beyond the base\'s limits '
+                        f'(rho {target[0]:.3g} m/s), scaled down along its direction to rho '
+                        f'{limited[0]:.3g} m/s ({source.limited} so far)')
         self._publish_command(cmd, now_ns)
         sec, nanosec = divmod(now_ns, 1_000_000_000)
         if self.icm_state_pub.get_subscription_count():
@@ -522,9 +526,10 @@ class IcmControllerNode(Node):
         if stale and not self.feedback_lost:
             self.feedback_lost = True
             self.feedback_losses += 1
-            self.get_logger().error(
-                f'joint_states lost (none for {timeout:g} s from {", ".join(stale_joints)}): '
-                f'commanding rest', throttle_duration_sec=1.0)
+            if self._throttle('feedback lost'):
+                self.get_logger().error(
+                    f'joint_states lost (none for {timeout:g} s from '
+                    f'{", ".join(stale_joints)}): commanding rest')
         elif not stale and self.feedback_lost:
             self.feedback_lost = False
             self.controller.reset(self.feedback.state())

@@ -61,7 +61,7 @@ from ..core.config import base_config, plant_config
 from ..core.plant import WheelModulePlant
 from . import convert
 from .params import FAKE_BASE, ParameterGuard, build_or_raise, declare
-from .runtime import QOS, parameter_list, run_main
+from .runtime import QOS, LogThrottle, parameter_list, run_main
 
 NODE_NAME = 'fake_base'
 MAX_REALTIME_STEP = 0.1     # s: a stalled wall-clock tick is not integrated beyond this
@@ -129,8 +129,10 @@ class FakeBaseNode(Node):
         drives simulated time through :meth:`step`.
         """
         super().__init__(node_name, context=context, namespace=namespace,
-                         parameter_overrides=parameter_list(overrides),
+                         parameter_overrides=parameter_list(overrides, context),
                          **node_options)
+        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        self._throttle = LogThrottle(1.0)
         values = declare(self, FAKE_BASE)
         self.settings = build_or_raise(FakeBaseSettings, values)
         s = self.settings
@@ -188,8 +190,9 @@ class FakeBaseNode(Node):
         except convert.MessageError as exc:
             self.commands_refused += 1
             self.last_refusal = str(exc)
-            self.get_logger().warning(f'refused {exc} ({self.commands_refused} refused so far)',
-                                      throttle_duration_sec=1.0)
+            if self._throttle('command refused'):
+                self.get_logger().warning(f'refused {exc} ({self.commands_refused} refused '
+                                          f'so far)')
             return
         self.last_command_stamp_ns = convert.stamp_ns(msg.header.stamp)
         if self._lost():

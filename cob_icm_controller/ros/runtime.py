@@ -21,6 +21,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
+import yaml
 
 #: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -58,6 +59,30 @@ def executor_kind(kind: str | None = None) -> str:
 def make_executor(context: Context, kind: str | None = None) -> Executor:
     """Return the executor run_main spins the nodes on (see :func:`executor_kind`)."""
     return EXECUTORS[executor_kind(kind)](context=context)
+
+
+class LogThrottle:
+    """At most one message per ``period`` seconds (steady clock) per call site.
+
+    ``if throttle('site'): logger.warning(...)`` does what rclpy's
+    ``logger.warning(..., throttle_duration_sec=period)`` does, but a suppressed message
+    costs a dict lookup: rclpy's throttle walks the caller's stack on every call, logged or
+    not (~1.7 ms here), which at 20 Hz was a third of icm_controller's CPU while a source
+    sent Twists beyond the limits, and would cap a flood of bad messages at ~600 a second.
+    """
+
+    def __init__(self, period: float = 1.0) -> None:
+        """Keep the period (s)."""
+        self.period = period
+        self._next: dict[str, float] = {}
+
+    def __call__(self, site: str) -> bool:
+        """Return whether a message from ``site`` may be logged now (and note that it was)."""
+        now = time.monotonic()
+        if now < self._next.get(site, -1.0):
+            return False
+        self._next[site] = now + self.period
+        return True
 
 
 class TimerKeeper:
@@ -115,8 +140,57 @@ def one_line(exc: BaseException) -> str:
     return ' '.join(str(exc).split()) or type(exc).__name__
 
 
-def parameter_list(overrides: dict | None) -> list[Parameter] | None:
-    """Return rclpy Parameters for a {name: value} dict (None stays None)."""
+def command_line_parameters(argv: Sequence[str]) -> dict:
+    """Return the ``-p name:=value`` (``--param``) values of a command line's ROS arguments.
+
+    Values are read as YAML, as rcl reads them; one rcl would refuse is left out (rclpy.init
+    reports it).
+    """
+    found = {}
+    in_ros = False
+    for k, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg in ('-p', '--param') and k + 1 < len(argv):
+            name, sep, text = argv[k + 1].partition(':=')
+            if not sep or not name:
+                continue
+            try:
+                value = yaml.safe_load(text)
+            except yaml.YAMLError:
+                continue
+            if value is not None:
+                found[name] = value
+    return found
+
+
+class RunContext(Context):
+    """The Context :func:`run_main` makes: it remembers the command line's ``-p`` values.
+
+    rcl gives a parameter file's entries for a node by name precedence over the
+    ``-p name:=value`` of the same command line (those apply to every node, ``/**``), so
+    ``--params-file config/cob3.yaml -p controller:=sphere`` would run the file's
+    controller.  The nodes pass these values on as their constructor overrides instead
+    (:func:`parameter_list`): on the command line ``-p`` wins over any parameter file.
+    """
+
+    def __init__(self, argv: Sequence[str]) -> None:
+        """Keep the ``-p`` values of ``argv``."""
+        super().__init__()
+        self.command_line_parameters = command_line_parameters(argv)
+
+
+def parameter_list(overrides: dict | None, context: Context | None = None
+                   ) -> list[Parameter] | None:
+    """Return rclpy Parameters for a {name: value} dict (None stays None).
+
+    A :class:`RunContext`'s command-line ``-p`` values come first; ``overrides`` win.
+    """
+    command_line = getattr(context, 'command_line_parameters', None)
+    if command_line:
+        overrides = {**command_line, **(overrides or {})}
     if overrides is None:
         return None
     return [Parameter(name, value=value) for name, value in overrides.items()]
@@ -167,7 +241,7 @@ def run_main(prog: str, args: Sequence[str] | None,
         if flag == '--params-file' and not os.access(value, os.R_OK):
             print(f'{prog}: error: cannot read parameter file {value!r}', file=sys.stderr)
             return 2
-    context = Context()
+    context = RunContext(argv)
     try:
         rclpy.init(args=argv, context=context,
                    signal_handler_options=SignalHandlerOptions.NO)

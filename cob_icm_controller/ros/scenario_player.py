@@ -42,7 +42,7 @@ class ScenarioPlayerNode(Node):
                  overrides: dict | None = None, **node_options) -> None:
         """Declare the parameters, build the scenario, create the publisher and the timer."""
         super().__init__(node_name, context=context, namespace=namespace,
-                         parameter_overrides=parameter_list(overrides),
+                         parameter_overrides=parameter_list(overrides, context),
                          **node_options)
         values = declare(self, SCENARIO_PLAYER)
         self.scenario = build_or_raise(build_scenario, values)

@@ -25,7 +25,7 @@ from sensor_msgs.msg import Joy
 
 from . import convert
 from .params import TELEOP_JOY, declare
-from .runtime import QOS, parameter_list, run_main
+from .runtime import QOS, LogThrottle, parameter_list, run_main
 
 NODE_NAME = 'teleop_joy'
 AXES = ('linear.x', 'linear.y', 'angular.yaw')
@@ -38,8 +38,10 @@ class JoyTeleopNode(Node):
                  overrides: dict | None = None, **node_options) -> None:
         """Declare the parameters and wire joy -> cmd_vel/joy."""
         super().__init__(node_name, context=context, namespace=namespace,
-                         parameter_overrides=parameter_list(overrides),
+                         parameter_overrides=parameter_list(overrides, context),
                          **node_options)
+        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        self._throttle = LogThrottle(1.0)
         self._values = declare(self, TELEOP_JOY)
         self._apply(self._values)
         # runtime changes (ros2 param set): the descriptors' ranges are checked by rclpy,
@@ -117,8 +119,8 @@ class JoyTeleopNode(Node):
         if reason is not None:
             self.refused += 1
             self.last_refusal = reason
-            self.get_logger().warning(f'refused: {reason} ({self.refused} refused so far)',
-                                      throttle_duration_sec=1.0)
+            if self._throttle('joy refused'):
+                self.get_logger().warning(f'refused: {reason} ({self.refused} refused so far)')
             return
         turbo = self.turbo_button >= 0 and msg.buttons[self.turbo_button] == 1
         enabled = (not self.require_enable) or msg.buttons[self.enable_button] == 1

@@ -94,7 +94,7 @@ class KeyboardTeleopNode(Node):
                  overrides: dict | None = None, echo=None, **node_options) -> None:
         """Declare the parameters, create the publisher and the repeat timer."""
         super().__init__(node_name, context=context, namespace=namespace,
-                         parameter_overrides=parameter_list(overrides),
+                         parameter_overrides=parameter_list(overrides, context),
                          **node_options)
         v = declare(self, TELEOP_KEYBOARD)
         self.keys = KeyboardState(v['speed'], v['turn'], v['speed_step'], v['max_speed'],

@@ -15,16 +15,19 @@ import time
 
 from geometry_msgs.msg import Twist
 import pytest
+import rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Int32
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros.controller_node import IcmControllerNode
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode
 from cob_icm_controller.ros.runtime import (
-    EXECUTOR_ENV, EXECUTORS, QOS, executor_kind, make_executor, run_main)
+    EXECUTOR_ENV, EXECUTORS, QOS, LogThrottle, RunContext, command_line_parameters,
+    executor_kind, make_executor, run_main)
 from ros_testlib import CONFIG, Tap, cob3, wait_for
 
 BIN = Path(sys.executable).parent
@@ -312,3 +315,46 @@ def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
         executor.shutdown(timeout_sec=0.1)
         for node in nodes:
             node.destroy_node()
+
+
+def test_log_throttle_lets_one_message_a_period_through_per_site():
+    throttle = LogThrottle(3600.0)
+    assert throttle('twist refused')
+    assert not throttle('twist refused')          # within the period: suppressed
+    assert throttle('joint_states refused')        # another site has its own period
+    assert not throttle('joint_states refused')
+    always = LogThrottle(0.0)
+    assert always('site') and always('site')
+
+
+def test_command_line_parameters_are_read_from_the_ros_arguments_only():
+    argv = ['prog', '-p', 'outside:=1', '--ros-args', '-p', 'controller:=sphere',
+            '--param', 'rate_hz:=30.0', '-p', 'sources:=[a, b]', '-p', 'flag:=true',
+            '-p', 'broken', '--', '-p', 'after:=2', '--ros-args', '-p', 'k_p:=8.0']
+    assert command_line_parameters(argv) == {
+        'controller': 'sphere', 'rate_hz': 30.0, 'sources': ['a', 'b'], 'flag': True,
+        'k_p': 8.0}
+
+
+def test_command_line_p_wins_over_the_parameter_file():
+    # rcl alone lets config/cob3.yaml's "icm_controller: controller: paper" win over -p
+    argv = ['icm_controller', '--ros-args', '--params-file', str(CONFIG),
+            '-p', 'controller:=sphere', '-p', 'rate_hz:=30.0']
+    context = RunContext(argv)
+    rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        node = IcmControllerNode(context=context)
+        try:
+            assert node.settings.controller == 'sphere'
+            assert node.settings.rate_hz == 30.0
+            # the file's other values still hold, and explicit overrides win over -p
+            assert node.settings.sources == tuple(cob3('icm_controller')['sources'])
+        finally:
+            node.destroy_node()
+        node = IcmControllerNode(context=context, overrides={'controller': 'direct'})
+        try:
+            assert node.settings.controller == 'direct'
+        finally:
+            node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
