@@ -21,6 +21,14 @@ where the previous one ended, so a plant that honours accelerations follows it e
    form, then checked exactly and shortened if need be);
 3. a final clip to the limits, which the planning makes a no-op in practice and which makes
    the limits hold for every command whatever happens (counted in ``clipped_cycles``).
+
+How it is computed.  N is 3 to 6 wheels and the vectors have 3 components: numpy's
+per-call overhead was most of a cycle's cost, so the cycle runs on Python floats (lists),
+with the same floating-point operations in the same order as the numpy expressions they
+replace, so that the results are the same to the last bit (test/core/test_sphere_fast.py
+checks this against a numpy reference).  What stays in numpy are the matrix products with
+two or three terms per element: OpenBLAS computes those with fused multiply-adds, which
+Python (before 3.13) cannot reproduce.
 """
 
 from __future__ import annotations
@@ -29,39 +37,78 @@ import math
 
 import numpy as np
 
+from ..angles import TWO_PI
 from ..base import WheelCommand, WheelState
-from .common import FIT_TOLERANCE, Controller, align_step
+from .common import FIT_TOLERANCE, Controller, FastPathMixin, align_step
 from .gains import SphereGains
 
+# Dot products written out as numpy's BLAS (OpenBLAS ddot) forms them, so that every bit
+# matches: a contiguous vector is summed from 0.0 left to right; a column of an (N, 2)
+# array (a strided vector) in blocks of four as p0 + p2 and p1 + p3 into two partial sums,
+# the rest into the first, the two added at the end.  (That is what the OpenBLAS kernels
+# numpy ships with do; test/core/test_sphere_fast.py would notice another order.)
 
-def _unit(v):
-    return v / math.sqrt(float(v @ v))
+
+def _dot(a, b):
+    """Return a @ b of two 3-vectors, as numpy computes it."""
+    return 0.0 + a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def _dot2(a, b):
+    """Return a @ b of two 2-vectors, as numpy computes it."""
+    return 0.0 + a[0] * b[0] + a[1] * b[1]
+
+
+def _column_dot(a, b):
+    """Return a @ b for a column of an (N, 2) array (strided) and an N-vector, as numpy."""
+    if len(a) == 4:                     # Care-O-bot's four wheels
+        return ((0.0 + (a[0] * b[0] + a[2] * b[2])) + (0.0 + (a[1] * b[1] + a[3] * b[3])))
+    p = [x * y for x, y in zip(a, b)]
+    blocks = len(p) & -4
+    t1 = t2 = 0.0
+    for i in range(0, blocks, 4):
+        t1 += p[i] + p[i + 2]
+        t2 += p[i + 1] + p[i + 3]
+    for i in range(blocks, len(p)):
+        t1 += p[i]
+    return t1 + t2
+
+
+def _products(matrix, vectors):
+    """Return ``[matrix @ v for v in vectors]`` as lists, in one numpy call.
+
+    The stacked product runs one BLAS matrix-vector product per vector, the same as
+    ``matrix @ v`` (whose fused multiply-adds Python cannot reproduce).
+    """
+    out = np.matmul(matrix, np.array(vectors)[:, :, None])
+    return out[:, :, 0].tolist()
 
 
 def _exp(n, v, dt):
     """Move from unit vector n along tangent velocity v for dt (the sphere's exponential map)."""
-    speed = math.sqrt(float(v @ v))
+    speed = math.sqrt(_dot(v, v))
     angle = speed * dt
     if angle < 1e-12:
         return n
-    out = math.cos(angle) * n + math.sin(angle) * (v / speed)
-    return out / math.sqrt(float(out @ out))
+    ca, sa = math.cos(angle), math.sin(angle)
+    out = [ca * a + sa * (b / speed) for a, b in zip(n, v)]
+    norm = math.sqrt(_dot(out, out))
+    return [x / norm for x in out]
 
 
 def _cross(a, b):
-    """Return the cross product of two 3-vectors (np.cross is slow on tiny arrays)."""
-    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2],
-                     a[0] * b[1] - a[1] * b[0]])
+    """Return the cross product of two 3-vectors."""
+    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
 
 
 def _basis(n):
-    """Return an orthonormal basis (3, 2) of the tangent plane at n."""
-    a = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    e1 = _unit(a - (a @ n) * n)
-    out = np.empty((3, 2))
-    out[:, 0] = e1
-    out[:, 1] = _cross(n, e1)
-    return out
+    """Return an orthonormal basis ``(e1, e2)`` of the tangent plane at n."""
+    a = (0.0, 0.0, 1.0) if abs(n[2]) < 0.9 else (1.0, 0.0, 0.0)
+    an = _dot(a, n)
+    t = [a[0] - an * n[0], a[1] - an * n[1], a[2] - an * n[2]]
+    norm = math.sqrt(_dot(t, t))
+    e1 = [t[0] / norm, t[1] / norm, t[2] / norm]
+    return e1, _cross(n, e1)
 
 
 def _largest_step(lo, hi, base, step, smallest=False):
@@ -69,23 +116,86 @@ def _largest_step(lo, hi, base, step, smallest=False):
 
     With ``smallest`` the smallest such lambda instead.
     If no lambda satisfies every row, the one with the smallest worst violation is
-    returned.  The second value says whether the answer is feasible.
+    returned.  The second value says whether the answer is feasible.  All four are
+    sequences of floats of one length.
     """
-    with np.errstate(divide='ignore', invalid='ignore', over='ignore'):
-        a1 = (lo - base) / step
-        a2 = (hi - base) / step
-    moving = np.abs(step) > 1e-15
-    lower = np.where(moving, np.minimum(a1, a2), -np.inf)
-    upper = np.where(moving, np.maximum(a1, a2), np.inf)
-    still_ok = moving | ((base >= lo - 1e-12) & (base <= hi + 1e-12))
-    lam_lo, lam_hi = max(0.0, float(lower.max())), min(1.0, float(upper.min()))
-    if still_ok.all() and lam_lo <= lam_hi:
+    # the bounds on lambda of the rows the step moves, tightened row by row (the
+    # first of equal bounds kept, as max() and min() do)
+    lam_lo, lam_hi = -math.inf, math.inf
+    still_ok = True
+    for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
+        if abs(s_i) > 1e-15:
+            a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
+            if a2 < a1:
+                a1, a2 = a2, a1
+            if a1 > lam_lo:
+                lam_lo = a1
+            if a2 < lam_hi:
+                lam_hi = a2
+        elif not (b_i >= l_i - 1e-12 and b_i <= h_i + 1e-12):
+            still_ok = False        # a row the step does not move must hold already
+    lam_lo, lam_hi = max(0.0, lam_lo), min(1.0, lam_hi)
+    if still_ok and lam_lo <= lam_hi:
         return (lam_lo if smallest else lam_hi), True
-    candidates = np.concatenate([[0.0, 1.0], np.clip(lower[moving], 0, 1),
-                                 np.clip(upper[moving], 0, 1)])
-    values = base[None, :] + candidates[:, None] * step[None, :]
-    violation = np.maximum(lo - values, values - hi).max(axis=1)
-    return float(candidates[int(np.argmin(violation))]), False
+    return _least_violation(lo, hi, base, step), False
+
+
+def _least_violation(lo, hi, base, step):
+    """Return the lambda of :func:`_largest_step` when none is feasible.
+
+    The candidates are 0, 1 and each moving row's bounds clipped to [0, 1] (the lower
+    bounds first, then the upper, rows in order); the first with the smallest worst
+    violation wins, as np.argmin picks it.
+    """
+    lower, upper = [], []
+    for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
+        if abs(s_i) > 1e-15:
+            a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
+            lower.append(min(max(min(a1, a2), 0.0), 1.0))
+            upper.append(min(max(max(a1, a2), 0.0), 1.0))
+    rows = list(zip(lo, hi, base, step))
+    best, best_violation = 0.0, math.inf
+    for cand in [0.0, 1.0] + lower + upper:
+        # the worst of every row's two violations; a candidate no better than the best
+        # so far is given up as soon as that shows
+        violation = -math.inf
+        for l_i, h_i, b_i, s_i in rows:
+            value = b_i + cand * s_i
+            below, above = l_i - value, value - h_i
+            if below > violation:
+                violation = below
+            if above > violation:
+                violation = above
+            if violation >= best_violation:
+                break
+        if violation < best_violation:
+            best, best_violation = cand, violation
+    return float(best)
+
+
+def _rate_window(rates, step, limit):
+    """Return the bounds (lo, hi) of rates one step of change from ``rates``, within limit.
+
+    ``np.maximum(-limit, rates - step)`` and ``np.minimum(limit, rates + step)``.
+    """
+    lo, hi = [], []
+    for x in rates:
+        a, b = x - step, x + step
+        lo.append(a if a > -limit else -limit)
+        hi.append(b if b < limit else limit)
+    return lo, hi
+
+
+def _clip_window(values, rates, step, limit):
+    """Return ``np.clip(np.clip(values, rates - step, rates + step), -limit, limit)``."""
+    out = []
+    for x, w in zip(values, rates):
+        a, b = w - step, w + step
+        x = a if x < a else x
+        x = b if x > b else x
+        x = -limit if x < -limit else x
+        out.append(limit if x > limit else x)
+    return out
 
 
 #: each segment's end rates are this blend of "land on the new ICM's steering angles
@@ -95,18 +205,25 @@ def _largest_step(lo, hi, base, step, smallest=False):
 LANDING_BLEND = 0.5
 
 
-def _least_squares(a, b):
-    """Return the x (2,) minimising |a x - b| for a (M, 2); zero if a is degenerate."""
-    m00, m01, m11 = float(a[:, 0] @ a[:, 0]), float(a[:, 0] @ a[:, 1]), float(a[:, 1] @ a[:, 1])
-    r0, r1 = float(a[:, 0] @ b), float(a[:, 1] @ b)
+def _least_squares(a0, a1, b):
+    """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1; zero if degenerate.
+
+    The columns' dot products are formed as numpy's would on the columns of an (M, 2) array.
+    """
+    m00, m01, m11 = _column_dot(a0, a0), _column_dot(a0, a1), _column_dot(a1, a1)
+    r0, r1 = _column_dot(a0, b), _column_dot(a1, b)
     det = m00 * m11 - m01 * m01
     if abs(det) <= 1e-12 * max(1.0, m00 * m11):
-        return np.zeros(2)
-    return np.array([m11 * r0 - m01 * r1, m00 * r1 - m01 * r0]) / det
+        return [0.0, 0.0]
+    return [(m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det]
 
 
-class SphereController(Controller):
-    """The ICM on the unit sphere with wheel limits respected by construction."""
+class SphereController(FastPathMixin, Controller):
+    """The ICM on the unit sphere with wheel limits respected by construction.
+
+    The state (``n``, ``n_dot``, ``psi``, ``w_s``, ``w_d``, ``drive_angle``) is kept as
+    lists of floats; the attributes of those names return it as numpy arrays.
+    """
 
     name = 'sphere'
 
@@ -115,25 +232,38 @@ class SphereController(Controller):
         super().__init__(model, config, dt)
         self.gains = config.sphere
         self.singular = model.singular_unit_vectors()
+        self._singular_rows = self.singular.tolist()
         c = model.config
         m = self.gains.margin
         self.s_max, self.s_acc = c.max_steer_rate * m, c.max_steer_accel * m
         self.d_max_rate, self.d_acc = c.max_drive_rate * m, c.max_drive_accel * m
         self.h = model.coupling - model.d_w / model.r   # drive rate per steer rate
-        self.n = np.array([1.0, 0.0, 0.0])
-        self.n_dot = np.zeros(3)
+        # the model's constants as floats, read every cycle
+        self._xs, self._ys = model.geometry_lists()
+        self._d_max, self._r, self._d_w = float(model.d_max), float(model.r), float(model.d_w)
+        self._n = [1.0, 0.0, 0.0]
+        self._n_dot = [0.0, 0.0, 0.0]
         self.rho = 0.0
-        self.psi = np.zeros(model.n)        # the plan's wheel state at the segment start
-        self.w_s = np.zeros(model.n)
-        self.w_d = np.zeros(model.n)
-        self.drive_angle = np.zeros(model.n)
+        zeros = [0.0] * model.n
+        self._psi = zeros            # the plan's wheel state at the segment start
+        self._w_s = zeros            # (lists are replaced, never changed in place: the
+        self._w_d = zeros            # commands handed out share them)
+        self._drive_angle = zeros
         self.aligning = False
         self._choice_key = None
-        self._choice = (0.0, self.n)
+        self._choice = (0.0, self._n)
         self.clipped_cycles = 0
         self.infeasible_cycles = 0
 
     # ------------------------------------------------------------------ state
+    n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
+    n_dot = property(lambda self: np.array(self._n_dot), doc="the ICM's velocity (3,)")
+    psi = property(lambda self: np.array(self._psi), doc="the plan's steering angles (N,)")
+    w_s = property(lambda self: np.array(self._w_s), doc="the plan's steering rates (N,)")
+    w_d = property(lambda self: np.array(self._w_d), doc="the plan's drive rates (N,)")
+    drive_angle = property(lambda self: np.array(self._drive_angle),
+                           doc="the plan's drive angles (N,)")
+
     @property
     def icm(self) -> np.ndarray:
         """Return the ICM as (rho >= 0, phi, theta) of the twist rho n."""
@@ -141,7 +271,7 @@ class SphereController(Controller):
 
     def _update_angles(self) -> None:
         """Set (phi, theta) from the twist direction sign(rho) n, phi kept at the poles."""
-        n = self.n if self.rho >= 0.0 else -self.n
+        n = self._n if self.rho >= 0.0 else [-x for x in self._n]
         self.theta = math.asin(max(-1.0, min(1.0, float(n[2]))))
         if math.hypot(n[0], n[1]) > 1e-9:
             self.phi = math.atan2(n[1], n[0])
@@ -152,88 +282,132 @@ class SphereController(Controller):
         phi, theta, err = model.fit_icm(measured.steer_angle)
         self.phi, self.theta = phi, theta
         ct = math.cos(theta)
-        self.n = np.array([ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)])
-        self.n_dot = np.zeros(3)
+        self._n = [ct * math.cos(phi), ct * math.sin(phi), math.sin(theta)]
+        self._n_dot = [0.0, 0.0, 0.0]
         twist, _ = model.forward(measured.steer_angle, measured.steer_rate, measured.drive_rate)
-        tn = np.array([twist[0], twist[1], twist[2] * model.d_max])
-        self.rho = float(tn @ self.n)
-        self.psi = measured.steer_angle.astype(float).copy()
-        self.w_s = np.clip(measured.steer_rate.astype(float), -self.s_max, self.s_max)
-        self.w_d = np.clip(measured.drive_rate.astype(float), -self.d_max_rate, self.d_max_rate)
-        self.drive_angle = measured.drive_angle.astype(float).copy()
+        tn = [float(twist[0]), float(twist[1]), float(twist[2] * model.d_max)]
+        self.rho = _dot(tn, self._n)
+        self._psi = measured.steer_angle.astype(float).tolist()
+        self._w_s = np.clip(measured.steer_rate.astype(float), -self.s_max,
+                            self.s_max).tolist()
+        self._w_d = np.clip(measured.drive_rate.astype(float), -self.d_max_rate,
+                            self.d_max_rate).tolist()
+        self._drive_angle = measured.drive_angle.astype(float).tolist()
         self.aligning = err > FIT_TOLERANCE
         self.rho_control.rho = abs(self.rho)
-        self.last = WheelCommand(self.psi.copy(), self.w_s.copy(), np.zeros(model.n),
-                                 self.drive_angle.copy(), self.w_d.copy(), np.zeros(model.n))
+        self.last = WheelCommand(self.psi, self.w_s, np.zeros(model.n),
+                                 self.drive_angle, self.w_d, np.zeros(model.n))
 
     def planned_state(self) -> WheelState:
         """Return the wheel states at the end of the segment last commanded."""
-        return WheelState(self.psi.copy(), self.w_s.copy(), self.drive_angle.copy(),
-                          self.w_d.copy())
+        return WheelState(self.psi, self.w_s, self.drive_angle, self.w_d)
 
     # --------------------------------------------------------------- geometry
-    def _wheel_terms(self, n):
-        """Return (ux, uy, Q, W) at n.
+    def _axis_velocities(self, n):
+        """Return ``(ux, uy)`` (lists of N), the axis velocities per unit rho at n."""
+        n0, n1, n2 = n
+        d_max = self._d_max
+        ux = [n0 - n2 * y / d_max for y in self._ys]
+        uy = [n1 + n2 * x / d_max for x in self._xs]
+        return ux, uy
+
+    def _wheel_terms(self, n, with_w=True):
+        """Return (ux, uy, Q, W) at n (lists; Q and W flat, row by row).
 
         ``(ux, uy)`` (N,) are the axis velocities per unit rho; ``Q`` (N, 3) maps an ICM
         velocity to steering rates (eq 10 on the sphere); ``W`` (N, 3) maps it to the rate
-        of change of |u_i|, the wheel speed per unit rho (eq 12's geometric part).
+        of change of |u_i|, the wheel speed per unit rho (eq 12's geometric part).  W is
+        None unless ``with_w``.
         """
-        model = self.model
-        ux = n[0] - n[2] * model.y / model.d_max
-        uy = n[1] + n[2] * model.x / model.d_max
-        norm2 = ux * ux + uy * uy
-        q = np.empty((model.n, 3))
-        q[:, 0], q[:, 1] = -uy / norm2, ux / norm2
-        q[:, 2] = (ux * model.x + uy * model.y) / (model.d_max * norm2)
-        norm = np.sqrt(norm2)
-        w = np.empty((model.n, 3))
-        w[:, 0], w[:, 1] = ux / norm, uy / norm
-        w[:, 2] = (uy * model.x - ux * model.y) / (model.d_max * norm)
+        ux, uy = self._axis_velocities(n)
+        norm2 = [u * u + v * v for u, v in zip(ux, uy)]
+        if 0.0 in norm2:
+            # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
+            # inf/nan where Python floats would raise
+            with np.errstate(divide='ignore', invalid='ignore'):
+                return self._wheel_matrices(ux, uy, [np.float64(x) for x in norm2], with_w,
+                                            np.sqrt)
+        return self._wheel_matrices(ux, uy, norm2, with_w, math.sqrt)
+
+    def _wheel_matrices(self, ux, uy, norm2, with_w, sqrt):
+        """Return :meth:`_wheel_terms` from the axis velocities and their squared norms."""
+        d_max = self._d_max
+        q = []
+        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
+            q += (-v / m2, u / m2, (u * x + v * y) / (d_max * m2))
+        if not with_w:
+            return ux, uy, q, None
+        w = []
+        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
+            m = sqrt(m2)
+            w += (u / m, v / m, (v * x - u * y) / (d_max * m))
         return ux, uy, q, w
 
-    def _steer_angles(self, ux, uy):
-        """Return the steering angles nearest the plan's current ones, and the drive signs."""
-        angle, sign = self.model.steer_angles(np.stack([ux, uy], -1), self.psi)
+    def _steer_angles(self, ux, uy, speed):
+        """Return the steering angles nearest the plan's current ones, and the drive signs.
+
+        :meth:`BaseModel.steer_angles` on floats, given the axis speeds ``np.hypot(ux, uy)``
+        (math.hypot may differ from numpy's in the last bit).
+        """
+        pi, atan2 = math.pi, math.atan2
+        angle, sign = [], []
+        for u, v, cur, sp in zip(ux, uy, self._psi, speed):
+            forward = (atan2(v, u) - cur + pi) % TWO_PI - pi
+            backward = forward + pi if forward < 0.0 else forward - pi
+            use_back = abs(backward) < abs(forward)
+            if sp > 1e-9:
+                angle.append(cur + (backward if use_back else forward))
+                sign.append(-1.0 if use_back else 1.0)
+            else:
+                angle.append(cur)
+                sign.append(1.0)
         return angle, sign
 
     # --------------------------------------------------------------- guidance
     def _field(self, n, target):
         """Return the ICM velocity (tangent at n) the field asks for."""
         g = self.gains
-        c = max(-1.0, min(1.0, float(n @ target)))
+        c = max(-1.0, min(1.0, _dot(n, target)))
         alpha = math.acos(c)
-        v = np.zeros(3)
+        v = [0.0, 0.0, 0.0]
         if alpha > 1e-9:
-            t = target - c * n
-            v = min(g.v_max, g.k_att * alpha) * t / math.sqrt(float(t @ t))
-        cos_all = self.singular @ n
-        closest = math.acos(max(-1.0, min(1.0, float(cos_all.max()))))
-        speed = math.sqrt(float(v @ v))
+            t = [target[0] - c * n[0], target[1] - c * n[1], target[2] - c * n[2]]
+            gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(_dot(t, t))
+            v = [gain * t[0] / norm, gain * t[1] / norm, gain * t[2] / norm]
+        # a BLAS product with fused multiply-adds: numpy's, for the last bit
+        cos_all = (self.singular @ np.array(n)).tolist()
+        closest = math.acos(max(-1.0, min(1.0, max(cos_all))))
+        speed = math.sqrt(_dot(v, v))
         cap = g.k_near * closest
         if speed > cap:
-            v = v * (cap / speed)
-        for j in np.flatnonzero(cos_all > math.cos(g.influence)):
-            s = self.singular[j]
-            cs = min(1.0, float(cos_all[j]))
+            f = cap / speed
+            v = [v[0] * f, v[1] * f, v[2] * f]
+        cos_influence = math.cos(g.influence)
+        for j, cs in enumerate(cos_all):
+            if not cs > cos_influence:
+                continue
+            s = self._singular_rows[j]
+            cs = min(1.0, cs)
             delta = math.acos(cs)
-            d = s - cs * n
-            norm = math.sqrt(float(d @ d))
+            d = [s[0] - cs * n[0], s[1] - cs * n[1], s[2] - cs * n[2]]
+            norm = math.sqrt(_dot(d, d))
             if norm < 1e-12:
                 continue
-            d /= norm
+            d = [d[0] / norm, d[1] / norm, d[2] / norm]
             w = min(1.0, (g.influence - delta) / (g.influence - g.clearance))
-            approach = float(v @ d)
+            approach = _dot(v, d)
             if approach > 0.0:
-                v = v - w * approach * d
+                f = w * approach
+                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
                 # a target beyond the obstacle is reached round its side, not never
-                target_delta = math.acos(max(-1.0, min(1.0, float(target @ s))))
+                target_delta = math.acos(max(-1.0, min(1.0, _dot(target, s))))
                 if target_delta > g.clearance:
                     side = _cross(n, d)
-                    sign = 1.0 if float(v @ side) >= 0.0 else -1.0
-                    v = v + w * approach * sign * side
+                    f = f * (1.0 if _dot(v, side) >= 0.0 else -1.0)
+                    v = [v[0] + f * side[0], v[1] + f * side[1], v[2] + f * side[2]]
             if delta < g.clearance:
-                v = v - g.push * (g.clearance - delta) * d
+                f = g.push * (g.clearance - delta)
+                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
         return v
 
     def _choose_target(self, rho_t, n_t):
@@ -247,30 +421,41 @@ class SphereController(Controller):
         ``flip_margin`` rad so that the choice does not flicker.
         """
         g = self.gains
-        c = max(-1.0, min(1.0, float(self.n @ n_t)))
+        c = max(-1.0, min(1.0, _dot(self._n, n_t)))
         keep = 1.0 if self.rho >= 0.0 else -1.0          # the sign that keeps rho's sign
         alpha_keep = math.acos(keep * c)
         alpha_flip = math.pi - alpha_keep
         slow = abs(self.rho) < g.flip_speed
         flip = alpha_flip < alpha_keep - g.flip_margin and (slow or alpha_flip < g.flip_reach)
         sign = -keep if flip else keep
-        return sign * rho_t, sign * n_t
+        return sign * rho_t, [sign * x for x in n_t]
 
     # ------------------------------------------------------------------- step
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
         """Plan one segment towards target (rho, phi, theta) and return its start."""
+        self._step_values(target)
+        return self.last
+
+    def step_lists(self, target) -> tuple:
+        """Do :meth:`step`; return the command as six float lists (do not modify them)."""
+        self._step_values(target)
+        return self._last_values
+
+    def _step_values(self, target) -> None:
+        """Advance one cycle (aligning or tracking) and store its command."""
         if self.aligning:
-            return self._align_step()
-        rho_t, phi_t, theta_t = self.limited_target(target)
+            self._align_step()
+            return
+        rho_t, phi_t, theta_t = (float(x) for x in self.limited_target(target))
         key = (rho_t, phi_t, theta_t)
         if key != self._choice_key:          # decide once per target: no chattering
             ct = math.cos(theta_t)
-            n_t = np.array([ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)])
+            n_t = [ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)]
             self._choice_key = key
             self._choice = self._choose_target(rho_t, n_t)
-        return self._track_step(*self._choice)
+        self._track_step(*self._choice)
 
-    def _track_step(self, rho_t, n_t) -> WheelCommand:
+    def _track_step(self, rho_t, n_t) -> None:
         """One cycle of normal tracking.
 
         The segment's end is planned as a displacement of the ICM from where its present
@@ -281,36 +466,49 @@ class SphereController(Controller):
         rate, and a plant that follows segments never sees a jump.
         """
         dt = self.dt
+        n, n_dot = self._n, self._n_dot
         # predicted with the present velocity (a predictor extrapolating the last change
         # would leave the field's attraction an undamped mode at k_att dt = 0.5)
-        n_pred = _exp(self.n, self.n_dot, dt)
-        plan = self._plan(n_pred, self.n_dot, rho_t, n_t)
-        n_true = _exp(self.n, 0.5 * (self.n_dot + plan[1]), dt)
-        if float(n_true @ n_pred) < math.cos(2e-3):
+        n_pred = _exp(n, n_dot, dt)
+        plan = self._plan(n_pred, n_dot, rho_t, n_t)
+        n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, plan[1])], dt)
+        if _dot(n_true, n_pred) < math.cos(2e-3):
             # the field was asked at the wrong place: ask it where the ICM will be
             plan = self._plan(n_true, plan[1], rho_t, n_t)
-        return self._emit(*plan)
+        self._emit(*plan)
 
-    def _geometry(self, n):
-        """Return (qb, basis, psi, g, gb) of the ICM n.
+    def _geometry(self, n, with_gb=True):
+        """Return (qb, basis, basis_rows, psi, g, gb) of the ICM n.
 
-        ``qb`` (N, 2) steering rates per ICM velocity in the tangent ``basis`` (3, 2),
-        ``psi`` the steering angles nearest the plan's, ``g`` the drive rates per unit rho,
-        ``gb`` (N, 2) their change per unit rho and ICM velocity.
+        ``qb`` (N, 2 array) steering rates per ICM velocity in the tangent ``basis``
+        (``(e1, e2)``; ``basis_rows`` is it as a (3, 2) array), ``psi`` the steering angles
+        nearest the plan's, ``g`` the drive rates per unit rho, ``gb`` (N, 2 array) their
+        change per unit rho and ICM velocity (None unless ``with_gb``).
         """
-        model = self.model
-        basis = _basis(n)
-        ux, uy, q, w = self._wheel_terms(n)
-        qb = q @ basis                                    # steer rates per tangent coords
-        psi, sign = self._steer_angles(ux, uy)
-        g = (sign * np.hypot(ux, uy) - model.d_w * n[2] / model.d_max) / model.r
-        # drive-rate change per unit rho and ICM velocity
-        gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
-        return qb, basis, psi, g, gb
+        e1, e2 = _basis(n)
+        basis_rows = np.array([e1[0], e2[0], e1[1], e2[1], e1[2], e2[2]]).reshape(3, 2)
+        ux, uy, q, w = self._wheel_terms(n, with_gb)
+        speed = np.hypot(ux, uy).tolist()
+        psi, sign = self._steer_angles(ux, uy, speed)
+        d_max, r, d_w = self._d_max, self._r, self._d_w
+        omega = d_w * n[2] / d_max
+        g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
+        count = len(g)
+        if not with_gb:
+            return np.array(q).reshape(count, 3) @ basis_rows, (e1, e2), basis_rows, psi, g, None
+        # steer rates per tangent coordinates (Q basis) and the drive-rate change per unit
+        # rho and ICM velocity ((sign W) basis), in one product: row by row the same
+        for i, s in enumerate(sign):
+            q += (s * w[3 * i], s * w[3 * i + 1], s * w[3 * i + 2])
+        both = np.array(q).reshape(2 * count, 3) @ basis_rows
+        qb = both[:count]
+        gb = (both[count:] - d_w / d_max * basis_rows[2]) / r
+        return qb, (e1, e2), basis_rows, psi, g, gb
 
     def _trapezoid_rates(self, psi_new):
         """Return the end rates of constant-acceleration segments from psi to psi_new."""
-        return 2.0 * (psi_new - self.psi) / self.dt - self.w_s
+        dt = self.dt
+        return [2.0 * (p - q) / dt - w for p, q, w in zip(psi_new, self._psi, self._w_s)]
 
     def _plan(self, n_pred, y_pred, rho_t, n_t):
         """Choose the next ICM and rho within every wheel limit.
@@ -320,138 +518,150 @@ class SphereController(Controller):
         ICM's velocity at the end ``y_pred + (2 / dt) z``.  The largest step from "keep the
         wheels' rates" towards "what the field asks" within the linearised limits is
         taken, then checked exactly at the new ICM and shortened if the linearisation
-        was optimistic.
+        was optimistic.  Vectors in and out are lists of floats.
         """
         dt = self.dt
-        model = self.model
-        qb, basis, psi_pred, g, gb = self._geometry(n_pred)
+        h = self.h
+        w_s, w_d = self._w_s, self._w_d
+        qb, (e1, e2), basis_rows, psi_pred, g, gb = self._geometry(n_pred)
         turn = self.gains.turn_share * self.d_acc
         v_field = self._field(n_pred, n_t)
-        y_d = basis.T @ v_field
+        y_d = [_dot(e1, v_field), _dot(e2, v_field)]     # basis.T @ v: plain sums
         if self.rho * rho_t < 0.0:
             # a drive reversal: rho passes through zero first and the ICM waits, so that
             # the wheels do not steer while the base barely moves (where a few mm/s of slip
             # would swing the measured direction of motion about)
-            y_d = np.zeros(2)
-        # slow down to turn: the rho at which the field's ICM speed fits the drives
-        need = float(np.max(np.abs(gb @ y_d)))
-        if need * abs(rho_t) > turn:
-            rho_t = math.copysign(turn / need, rho_t)
+            y_d = [0.0, 0.0]
         k = 2.0 / dt
         a = k * qb                                         # steer rates per displacement
-        yb_pred = basis.T @ y_pred
+        yb_pred = [_dot(e1, y_pred), _dot(e2, y_pred)]
         c = LANDING_BLEND
-        w_0 = (1.0 - c) * self._trapezoid_rates(psi_pred) + c * (qb @ yb_pred)
-        z_0 = _least_squares(a, self.w_s - w_0)           # keep the wheels' rates
-        z_d = 0.5 * dt * (y_d - yb_pred)                  # the field's velocity at the end
-        s_lo = np.maximum(-self.s_max, self.w_s - self.s_acc * dt)
-        s_hi = np.minimum(self.s_max, self.w_s + self.s_acc * dt)
-        d_lo = np.maximum(-self.d_max_rate, self.w_d - self.d_acc * dt)
-        d_hi = np.minimum(self.d_max_rate, self.w_d + self.d_acc * dt)
+        qy, = _products(qb, [yb_pred])
+        w_0 = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_pred), qy)]
+        a0, a1 = zip(*a.tolist())
+        z_0 = _least_squares(a0, a1, [x - y for x, y in zip(w_s, w_0)])  # keep the rates
+        # the field's velocity at the end
+        z_d = [0.5 * dt * (yd - yb) for yd, yb in zip(y_d, yb_pred)]
+        dz = [z_d[0] - z_0[0], z_d[1] - z_0[1]]
+        g_yd, g_base, g_step = _products(gb, [y_d, [yb_pred[0] + k * z_0[0],
+                                                    yb_pred[1] + k * z_0[1]],
+                                              [k * dz[0], k * dz[1]]])
+        # slow down to turn: the rho at which the field's ICM speed fits the drives
+        need = max(abs(x) for x in g_yd)
+        if need * abs(rho_t) > turn:
+            rho_t = math.copysign(turn / need, rho_t)
+        s_lo, s_hi = _rate_window(w_s, self.s_acc * dt, self.s_max)
+        d_lo, d_hi = _rate_window(w_d, self.d_acc * dt, self.d_max_rate)
         rho = self.rho
         # 1. the ICM displacement, rho held
-        base_s, step_s = w_0 + a @ z_0, a @ (z_d - z_0)
-        base_t = rho * (gb @ (yb_pred + k * z_0))
-        step_t = rho * (gb @ (k * (z_d - z_0)))
-        lo = np.concatenate([s_lo, d_lo, np.full(model.n, -turn)])
-        hi = np.concatenate([s_hi, d_hi, np.full(model.n, turn)])
-        lam, ok = _largest_step(lo, hi,
-                                np.concatenate([base_s, rho * g + self.h * base_s, base_t]),
-                                np.concatenate([step_s, self.h * step_s, step_t]))
+        a_z0, step_s = _products(a, [z_0, dz])
+        base_s = [x + y for x, y in zip(w_0, a_z0)]
+        count = len(w_s)
+        lam, ok = _largest_step(
+            s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
+            base_s + [rho * x + h * y for x, y in zip(g, base_s)] + [rho * x for x in g_base],
+            step_s + [h * x for x in step_s] + [rho * x for x in g_step])
         if not ok:
             self.infeasible_cycles += 1
         # exactly at the new ICM: shorten the step until the true rates fit
-        exact_lo = np.concatenate([s_lo, d_lo]) - 1e-12
-        exact_hi = np.concatenate([s_hi, d_hi]) + 1e-12
+        exact_lo = [x - 1e-12 for x in s_lo + d_lo]
+        exact_hi = [x + 1e-12 for x in s_hi + d_hi]
         for _ in range(8):
-            z = z_0 + lam * (z_d - z_0)
-            n_next = _exp(n_pred, basis @ z, 1.0)
-            qb_n, basis_n, psi_geo, g_n, _ = self._geometry(n_next)
-            n_dot_new = basis @ (yb_pred + k * z)
-            n_dot_new -= float(n_dot_new @ n_next) * n_next     # tangent at n_next
-            w_s_new = ((1.0 - c) * self._trapezoid_rates(psi_geo)
-                       + c * (qb_n @ (basis_n.T @ n_dot_new)))
-            rates = np.concatenate([w_s_new, rho * g_n + self.h * w_s_new])
-            if np.all(rates >= exact_lo) and np.all(rates <= exact_hi):
+            z = [z_0[0] + lam * dz[0], z_0[1] + lam * dz[1]]
+            step_3d, n_dot_new = _products(basis_rows, [z, [yb_pred[0] + k * z[0],
+                                                            yb_pred[1] + k * z[1]]])
+            n_next = _exp(n_pred, step_3d, 1.0)
+            qb_n, (e1_n, e2_n), _, psi_geo, g_n, _ = self._geometry(n_next, False)
+            radial = _dot(n_dot_new, n_next)
+            n_dot_new = [x - radial * y for x, y in zip(n_dot_new, n_next)]  # tangent
+            qn, = _products(qb_n, [[_dot(e1_n, n_dot_new), _dot(e2_n, n_dot_new)]])
+            w_s_new = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_geo), qn)]
+            base_d = [rho * x + h * y for x, y in zip(g_n, w_s_new)]
+            rates = w_s_new + base_d
+            if (all(r >= b for r, b in zip(rates, exact_lo))
+                    and all(r <= b for r, b in zip(rates, exact_hi))):
                 break
             lam *= 0.5
-        psi_new = self.psi + 0.5 * (self.w_s + w_s_new) * dt
+        psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
-        turning = min(1.0, math.sqrt(float(y_d @ y_d)) / 0.5)
+        turning = min(1.0, math.sqrt(_dot2(y_d, y_d)) / 0.5)
         room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
-        base_d = rho * g_n + self.h * w_s_new
-        lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
-                                (rho_t - rho) * g_n)
+        room_lo = [max(x, -room) for x in d_lo]
+        room_hi = [min(x, room) for x in d_hi]
+        lam, ok = _largest_step(room_lo, room_hi, base_d, [(rho_t - rho) * x for x in g_n])
         if ok:
             rho_new = rho + lam * (rho_t - rho)
         else:
             # rho must give way to stay within the drives: towards zero, as little as
             # leaves the room, or if that is more than one cycle can do, as far as the
             # drive accelerations allow
-            lam, ok = _largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
-                                    -rho * g_n, smallest=True)
+            towards_zero = [-rho * x for x in g_n]
+            lam, ok = _largest_step(room_lo, room_hi, base_d, towards_zero, smallest=True)
             if not ok:
-                lam, _ = _largest_step(d_lo, d_hi, base_d, -rho * g_n)
+                lam, _ = _largest_step(d_lo, d_hi, base_d, towards_zero)
             rho_new = rho - lam * rho
-        w_d_new = rho_new * g_n + self.h * w_s_new
+        w_d_new = [rho_new * x + h * y for x, y in zip(g_n, w_s_new)]
         return n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new
 
-    def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new) -> WheelCommand:
-        """Command the segment from the plan's current wheel state to the new one."""
+    def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new) -> None:
+        """Command the segment from the plan's current wheel state to the new one (lists)."""
         dt = self.dt
+        w_s, w_d = self._w_s, self._w_d
         # limits hold for every command, whatever the planning achieved
         w_s_clipped, w_d_new, clipped = self._clip(w_s_new, w_d_new)
         if clipped:
             self.clipped_cycles += 1
-            if np.any(w_s_clipped != w_s_new):
+            if w_s_clipped != w_s_new:
                 # the segment must still end where the next begins
                 w_s_new = w_s_clipped
-                psi_new = self.psi + 0.5 * (self.w_s + w_s_new) * dt
-        cmd = WheelCommand(self.psi.copy(), self.w_s.copy(), (w_s_new - self.w_s) / dt,
-                           self.drive_angle.copy(), self.w_d.copy(), (w_d_new - self.w_d) / dt)
-        self.drive_angle = self.drive_angle + 0.5 * (self.w_d + w_d_new) * dt
-        self.psi, self.w_s, self.w_d = psi_new, w_s_new, w_d_new
-        self.n, self.n_dot, self.rho = n_next, n_dot_new, float(rho_new)
+                psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
+        drive_angle = self._drive_angle
+        self._set_last_values((self._psi, w_s, [(x - y) / dt for x, y in zip(w_s_new, w_s)],
+                               drive_angle, w_d, [(x - y) / dt for x, y in zip(w_d_new, w_d)]))
+        self._drive_angle = [a + 0.5 * (x + y) * dt for a, x, y in zip(drive_angle, w_d, w_d_new)]
+        self._psi, self._w_s, self._w_d = psi_new, w_s_new, w_d_new
+        self._n, self._n_dot, self.rho = n_next, n_dot_new, float(rho_new)
         self.rho_control.rho = abs(self.rho)
         self._update_angles()
-        self.debug = {'error': np.zeros(2), 'force': np.zeros(2),
-                      'velocity': np.array([float(np.linalg.norm(n_dot_new)), 0.0])}
-        self.last = cmd
-        return cmd
+        # np.linalg.norm of a vector is the square root of its dot product
+        self._set_debug_values((0.0, 0.0, 0.0, 0.0, math.sqrt(_dot(n_dot_new, n_dot_new)), 0.0))
 
     def _clip(self, w_s_new, w_d_new):
-        """Clip new rates to the rate limits and to one step of acceleration."""
+        """Clip new rates (lists) to the rate limits and to one step of acceleration."""
         c = self.model.config
         dt = self.dt
-        s = np.clip(w_s_new, self.w_s - c.max_steer_accel * dt, self.w_s + c.max_steer_accel * dt)
-        s = np.clip(s, -c.max_steer_rate, c.max_steer_rate)
-        d = np.clip(w_d_new, self.w_d - c.max_drive_accel * dt, self.w_d + c.max_drive_accel * dt)
-        d = np.clip(d, -c.max_drive_rate, c.max_drive_rate)
-        clipped = bool(np.any(np.abs(s - w_s_new) > 1e-9) or np.any(np.abs(d - w_d_new) > 1e-9))
+        s_acc, s_max = c.max_steer_accel * dt, c.max_steer_rate
+        d_acc, d_max = c.max_drive_accel * dt, c.max_drive_rate
+        s = _clip_window(w_s_new, self._w_s, s_acc, s_max)
+        d = _clip_window(w_d_new, self._w_d, d_acc, d_max)
+        clipped = (any(abs(x - y) > 1e-9 for x, y in zip(s, w_s_new))
+                   or any(abs(x - y) > 1e-9 for x, y in zip(d, w_d_new)))
         return s, d, clipped
 
     # -------------------------------------------------------------- alignment
-    def _align_step(self) -> WheelCommand:
+    def _align_step(self) -> None:
         """Bring inconsistent measured wheels to the fitted configuration, base at rest."""
-        ux, uy, _, _ = self._wheel_terms(self.n)
-        goal, _ = self._steer_angles(ux, uy)
+        ux, uy = self._axis_velocities(self._n)
+        goal, _ = self._steer_angles(ux, uy, np.hypot(ux, uy).tolist())
+        goal = np.array(goal)
+        psi, w_s, w_d = self.psi, self.w_s, self.w_d
         psi_next, w_s_new, w_d_new, done = align_step(
-            self.model, self.dt, self.psi, self.w_s, self.w_d, goal, self.gains.margin)
+            self.model, self.dt, psi, w_s, w_d, goal, self.gains.margin)
         if done:
             # the last segment lands on the goal exactly (the next begins there): its end
             # rates are what that takes, small, and tracking starts from them
             dt = self.dt
-            w_end = self._trapezoid_rates(goal)
-            w_s_new = np.clip(w_end, self.w_s - self.s_acc * dt, self.w_s + self.s_acc * dt)
-            w_d_new = np.clip(self.h * w_s_new, self.w_d - self.d_acc * dt,
-                              self.w_d + self.d_acc * dt)
+            w_end = np.array(self._trapezoid_rates(goal))
+            w_s_new = np.clip(w_end, w_s - self.s_acc * dt, w_s + self.s_acc * dt)
+            w_d_new = np.clip(self.h * w_s_new, w_d - self.d_acc * dt, w_d + self.d_acc * dt)
             done = bool(np.all(w_s_new == w_end) and np.all(w_d_new == self.h * w_s_new))
-            psi_next = goal if done else self.psi + 0.5 * (self.w_s + w_s_new) * dt
+            psi_next = goal if done else psi + 0.5 * (w_s + w_s_new) * dt
         if done:
             self.aligning = False
-        return self._emit(self.n, np.zeros(3), 0.0, psi_next, w_s_new, w_d_new)
+        self._emit(self._n, [0.0, 0.0, 0.0], 0.0, psi_next.tolist(), w_s_new.tolist(),
+                   w_d_new.tolist())
 
 
 __all__ = ['SphereController', 'SphereGains']
