@@ -1,9 +1,12 @@
-"""The sphere controller's float fast path gives numpy's numbers to the last bit.
+"""The sphere controller's float fast path gives numpy's numbers.
 
 ``SphereController._plan`` runs on Python floats (numpy only for the BLAS products).  Here
 the same plan is composed of numpy operations, as the controller computed it before the
-fast path (``_reference_plan``), and both must agree exactly on states met in closed
-loop and on random ones, on three layouts.
+fast path (``_Reference``), and both must agree on states met in closed loop and on random
+ones, on three layouts.  On the machine it was written on they agree to the last bit (the
+float sums follow the order of that OpenBLAS build's kernels); the test allows rounding
+(1e-9 relative), so that another CPU's BLAS kernels, which may sum in another order or with
+fused multiply-adds, do not fail it — a wrong formula is off by far more.
 """
 
 import math
@@ -221,8 +224,8 @@ def _assert_same_plan(ctrl, n_pred, y_pred, rho_t, n_t):
     infeasible = ctrl.infeasible_cycles
     got = ctrl._plan(list(n_pred), list(y_pred), rho_t, list(n_t))
     for e, g in zip(expected, got):
-        # bit for bit (array_equal would let -0.0 == 0.0 pass, tobytes does not)
-        assert np.asarray(e, dtype=float).tobytes() == np.asarray(g, dtype=float).tobytes()
+        np.testing.assert_allclose(np.asarray(g, dtype=float), np.asarray(e, dtype=float),
+                                   rtol=1e-9, atol=1e-12)
     assert ctrl.infeasible_cycles - infeasible == ref.infeasible
     return ref.infeasible
 
