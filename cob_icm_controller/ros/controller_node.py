@@ -60,11 +60,11 @@ import numpy as np
 from rclpy.clock import JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.serialization import serialize_message
 from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from ..bag.writer import serialize
 from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
 from ..core.config import base_config, controller_config
 from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
@@ -327,10 +327,12 @@ def _trajectory_layout(traj: JointTrajectory, point: JointTrajectoryPoint):
     point.accelerations = array.array('d', marks[2 * n:])
     duration = point.time_from_start
     kept = duration.sec, duration.nanosec
-    # the message's last field marks its end: serialize_message's buffer can be longer
+    # the message's last field marks its end: rclpy's serialized buffer can be longer
     # than the message (4 bytes more here), and a reader checking the size refuses that
     duration.sec, duration.nanosec = _SEC_MARK + 1, _NANOSEC_MARK + 1
-    raw = serialize_message(traj)
+    # (the writer's serialize: no trailing slack, alignment padding zeroed, so that no
+    # stale heap bytes of the serializer's buffer go out with every command)
+    raw = serialize(traj)
     duration.sec, duration.nanosec = kept
     stamp = _STAMP.pack(_SEC_MARK, _NANOSEC_MARK)
     last = _STAMP.pack(_SEC_MARK + 1, _NANOSEC_MARK + 1)
@@ -416,6 +418,7 @@ class IcmControllerNode(Node):
 
     # ----------------------------------------------------------------- callbacks
     def _on_clock_change(self, jump) -> None:
+        """Note whether simulated time now drives the node clock (use_sim_time changed)."""
         self._sim_time = self._clock.ros_time_is_active
 
     def _now_ns(self) -> int:
@@ -434,7 +437,7 @@ class IcmControllerNode(Node):
                                           f'({source.rejected} refused so far)')
             return
         source.twist = twist
-        source.received_ns = self.get_clock().now().nanoseconds
+        source.received_ns = self._now_ns()
         source.received += 1
         source.unchecked = True
 

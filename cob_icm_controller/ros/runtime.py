@@ -21,7 +21,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
-import yaml
 
 #: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -141,29 +140,47 @@ def one_line(exc: BaseException) -> str:
 
 
 def command_line_parameters(argv: Sequence[str]) -> dict:
-    """Return the ``-p name:=value`` (``--param``) values of a command line's ROS arguments.
+    """Return the ``-p name:=value`` (``--param``) values of a command line, as rcl reads them.
 
-    Values are read as YAML, as rcl reads them; one rcl would refuse is left out (rclpy.init
-    reports it).
+    Only when the command line also has a ``--params-file`` (only then can a file's entry
+    shadow a ``-p``) and only unscoped rules (``-p node:name:=value`` is left to rcl).  rcl
+    itself reads the values: the ``-p`` arguments alone initialise a throw-away context
+    whose node declares what they set, so a value means here what it means to rcl (``1e3``
+    a double, ``y`` true, ``~`` a string).  Anything rcl refuses gives {} (rclpy.init has
+    reported it already).
     """
-    found = {}
-    in_ros = False
+    rules, names, has_file, in_ros = [], [], False, False
     for k, arg in enumerate(argv):
         if arg == '--ros-args':
             in_ros = True
         elif arg == '--':
             in_ros = False
+        elif in_ros and arg == '--params-file':
+            has_file = True
         elif in_ros and arg in ('-p', '--param') and k + 1 < len(argv):
-            name, sep, text = argv[k + 1].partition(':=')
-            if not sep or not name:
-                continue
-            try:
-                value = yaml.safe_load(text)
-            except yaml.YAMLError:
-                continue
-            if value is not None:
-                found[name] = value
-    return found
+            name, sep, _ = argv[k + 1].partition(':=')
+            if sep and name and ':' not in name:
+                rules += ['-p', argv[k + 1]]
+                names.append(name)
+    if not (names and has_file):
+        return {}
+    context = Context()
+    try:
+        rclpy.init(args=['command_line', '--ros-args', *rules], context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node('cob_icm_command_line', context=context,
+                                 start_parameter_services=False, enable_rosout=False,
+                                 automatically_declare_parameters_from_overrides=True)
+        try:
+            return {param.name: param.value for param in
+                    node.get_parameters([name for name in dict.fromkeys(names)
+                                         if node.has_parameter(name)])}
+        finally:
+            node.destroy_node()
+    except Exception:             # noqa: BLE001 - rcl's own refusal, reported by rclpy.init
+        return {}
+    finally:
+        rclpy.try_shutdown(context=context)
 
 
 class RunContext(Context):
@@ -173,13 +190,14 @@ class RunContext(Context):
     ``-p name:=value`` of the same command line (those apply to every node, ``/**``), so
     ``--params-file config/cob3.yaml -p controller:=sphere`` would run the file's
     controller.  The nodes pass these values on as their constructor overrides instead
-    (:func:`parameter_list`): on the command line ``-p`` wins over any parameter file.
+    (:func:`parameter_list`): on the command line an unscoped ``-p`` wins over any
+    parameter file.
     """
 
-    def __init__(self, argv: Sequence[str]) -> None:
-        """Keep the ``-p`` values of ``argv``."""
+    def __init__(self) -> None:
+        """Start with no command-line values (run_main sets them after rclpy.init)."""
         super().__init__()
-        self.command_line_parameters = command_line_parameters(argv)
+        self.command_line_parameters: dict = {}
 
 
 def parameter_list(overrides: dict | None, context: Context | None = None
@@ -241,13 +259,14 @@ def run_main(prog: str, args: Sequence[str] | None,
         if flag == '--params-file' and not os.access(value, os.R_OK):
             print(f'{prog}: error: cannot read parameter file {value!r}', file=sys.stderr)
             return 2
-    context = RunContext(argv)
+    context = RunContext()
     try:
         rclpy.init(args=argv, context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:      # noqa: BLE001 - rcl's argument errors: one line
         print(f'{prog}: error: {one_line(exc)}', file=sys.stderr)
         return 2
+    context.command_line_parameters = command_line_parameters(argv)
     nodes: list[Node] = []
     executor = None
     stop = _Stop()

@@ -327,21 +327,26 @@ def test_log_throttle_lets_one_message_a_period_through_per_site():
     assert always('site') and always('site')
 
 
-def test_command_line_parameters_are_read_from_the_ros_arguments_only():
-    argv = ['prog', '-p', 'outside:=1', '--ros-args', '-p', 'controller:=sphere',
-            '--param', 'rate_hz:=30.0', '-p', 'sources:=[a, b]', '-p', 'flag:=true',
-            '-p', 'broken', '--', '-p', 'after:=2', '--ros-args', '-p', 'k_p:=8.0']
+def test_command_line_parameters_are_read_as_rcl_reads_them():
+    argv = ['prog', '-p', 'outside:=1', '--ros-args', '--params-file', str(CONFIG),
+            '-p', 'controller:=sphere', '--param', 'rate_hz:=30.0', '-p', 'sources:=[a, b]',
+            '-p', 'k_p:=1e1', '-p', 'flag:=y', '-p', 'tilde:=~', '-p', 'day:=2001-01-01',
+            '-p', 'fake_base:publish_clock:=true', '-p', 'broken', '--', '-p', 'after:=2',
+            '--ros-args', '-p', 'eta:=8.0']
     assert command_line_parameters(argv) == {
-        'controller': 'sphere', 'rate_hz': 30.0, 'sources': ['a', 'b'], 'flag': True,
-        'k_p': 8.0}
+        'controller': 'sphere', 'rate_hz': 30.0, 'sources': ['a', 'b'], 'k_p': 10.0,
+        'flag': True, 'tilde': '~', 'day': '2001-01-01', 'eta': 8.0}
+    # without a parameter file rcl's own precedence is right: nothing to pass on
+    assert command_line_parameters(['prog', '--ros-args', '-p', 'k_p:=8.0']) == {}
 
 
 def test_command_line_p_wins_over_the_parameter_file():
     # rcl alone lets config/cob3.yaml's "icm_controller: controller: paper" win over -p
     argv = ['icm_controller', '--ros-args', '--params-file', str(CONFIG),
             '-p', 'controller:=sphere', '-p', 'rate_hz:=30.0']
-    context = RunContext(argv)
+    context = RunContext()
     rclpy.init(args=argv, context=context, signal_handler_options=SignalHandlerOptions.NO)
+    context.command_line_parameters = command_line_parameters(argv)
     try:
         node = IcmControllerNode(context=context)
         try:

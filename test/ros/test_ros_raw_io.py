@@ -173,6 +173,7 @@ def test_partial_joint_states_between_two_cycles_are_all_merged(context, executo
         steer, drive = names[:n], names[n:]
         pub = tap.create_publisher(JointState, 'joint_states', QOS)
         wait_for(executor, lambda: pub.get_subscription_count() >= 1, what='discovery')
+        ctrl.timer.cancel()                           # no cycle runs between the messages
         cycles = ctrl.cycles
         msgs = [
             JointState(name=['elbow', *steer[::-1]], position=[9.0, *range(n)[::-1]],
@@ -185,7 +186,7 @@ def test_partial_joint_states_between_two_cycles_are_all_merged(context, executo
             pub.publish(msg)
         wait_for(executor, lambda: ctrl.rejected_joint_states == 1
                  and ctrl.feedback.position[n] == 42.0, timeout=5.0, what='the messages')
-        assert ctrl.cycles - cycles <= 1              # (0.5 Hz: at most one cycle between)
+        assert ctrl.cycles == cycles
         assert ctrl.feedback.complete
         expect_pos = [*range(n), 42.0, *[10.0 + n - 1 - j for j in range(1, n)]]
         np.testing.assert_array_equal(ctrl.feedback.position, expect_pos)

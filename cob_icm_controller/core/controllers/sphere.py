@@ -25,10 +25,11 @@ where the previous one ended, so a plant that honours accelerations follows it e
 How it is computed.  N is 3 to 6 wheels and the vectors have 3 components: numpy's
 per-call overhead was most of a cycle's cost, so the cycle runs on Python floats (lists),
 with the same floating-point operations in the same order as the numpy expressions they
-replace, so that the results are the same to the last bit (test/core/test_sphere_fast.py
-checks this against a numpy reference).  What stays in numpy are the matrix products with
-two or three terms per element: OpenBLAS computes those with fused multiply-adds, which
-Python (before 3.13) cannot reproduce.
+replace, so that the results are the same to the last bit on the machine this was
+written on (test/core/test_sphere_fast.py compares them with a numpy reference to 1e-9
+relative, so that another CPU's BLAS kernels do not fail it).  What stays in numpy are the
+matrix products with two or three terms per element: OpenBLAS computes those with fused
+multiply-adds, which Python (before 3.13) cannot reproduce.
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ from .gains import SphereGains
 # matches: a contiguous vector is summed from 0.0 left to right; a column of an (N, 2)
 # array (a strided vector) in blocks of four as p0 + p2 and p1 + p3 into two partial sums,
 # the rest into the first, the two added at the end.  (That is what the OpenBLAS kernels
-# numpy ships with do; test/core/test_sphere_fast.py would notice another order.)
+# numpy ships with do here; another build may differ in the last bit.)
 
 
 def _dot(a, b):
