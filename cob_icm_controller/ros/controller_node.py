@@ -222,27 +222,6 @@ class JointFeedback:
         """Return when each joint was last measured (node clock, ns; -1: never)."""
         return np.array(self._received_ns, dtype=np.int64)
 
-    def update(self, values: dict, now_ns: int) -> bool:
-        """Take {joint: (position, velocity)}; return whether a wheel joint was in it."""
-        hit = False
-        for name, (position, velocity) in values.items():
-            i = self._index.get(name)
-            if i is not None:
-                self._position[i] = float(position)
-                self._velocity[i] = float(velocity)
-                self._received_ns[i] = int(now_ns)
-                hit = True
-        if hit and not self._complete:
-            self._complete = min(self._received_ns) >= 0
-        return hit
-
-    def update_arrays(self, names: Sequence[str], position: np.ndarray, velocity: np.ndarray,
-                      now_ns: int) -> bool:
-        """Take a message's names and values as arrays; the same as :meth:`update`."""
-        key = names if type(names) is tuple else tuple(names)
-        return self.update_values(key, np.asarray(position, dtype=float).tolist(),
-                                  np.asarray(velocity, dtype=float).tolist(), now_ns)
-
     def update_values(self, names: tuple[str, ...], position: Sequence[float],
                       velocity: Sequence[float], now_ns: int) -> bool:
         """Take a message's names and values (sequences of floats); as :meth:`update`.
@@ -441,14 +420,10 @@ class IcmControllerNode(Node):
         source.received += 1
         source.unchecked = True
 
-    def _on_joint_states(self, msg: bytes | JointState) -> None:
-        """Merge one JointState (serialized, as the raw subscription gives it, or a message)."""
+    def _on_joint_states(self, raw: bytes) -> None:
+        """Merge one JointState, serialized (the subscription is raw)."""
         try:
-            if type(msg) is bytes:
-                names, position, velocity = self._read_joint_state(msg)
-            else:
-                names, position, velocity = convert.joint_arrays(msg)
-                position, velocity = position.tolist(), velocity.tolist()
+            names, position, velocity = self._read_joint_state(raw)
         except convert.MessageError as exc:
             self.rejected_joint_states += 1
             if self._throttle('joint_states refused'):

@@ -172,15 +172,33 @@ def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarr
     """Return (names, positions, velocities) of a JointState (velocities 0 when not given).
 
     Raises MessageError when the position or velocity field does not match the names or
+    holds a non-finite value (:func:`joint_values`).
+    """
+    names, positions, velocities = joint_values(tuple(msg.name), msg.position, msg.velocity)
+    return names, np.asarray(positions, dtype=float), np.asarray(velocities, dtype=float)
+
+
+def joint_values(names: tuple[str, ...], position: Sequence[float],
+                 velocity: Sequence[float]) -> tuple[tuple[str, ...], Sequence[float],
+                                                     Sequence[float]]:
+    """Check a JointState's fields; return them, velocities 0 when not given.
+
+    MessageError when position (or a given velocity) does not have one value per name or
     holds a non-finite value.
     """
     what = 'joint_states'
-    names = tuple(msg.name)
-    positions = _values(msg.position, len(names), 'position', what)
-    velocities = _values(msg.velocity, len(names), 'velocity', what, required=False)
-    if velocities is None:
-        velocities = np.zeros(len(names))
-    return names, positions, velocities
+    count = len(names)
+    if len(position) != count:
+        raise MessageError(f'{what}: position has {len(position)} values for {count} joints')
+    if not all(map(_isfinite, position)):
+        raise MessageError(f'{what}: position has a non-finite value')
+    if not len(velocity):
+        velocity = (0.0,) * count
+    elif len(velocity) != count:
+        raise MessageError(f'{what}: velocity has {len(velocity)} values for {count} joints')
+    elif not all(map(_isfinite, velocity)):
+        raise MessageError(f'{what}: velocity has a non-finite value')
+    return names, position, velocity
 
 
 _isfinite = math.isfinite
@@ -241,20 +259,7 @@ class JointStateReader:
                 raise MessageError(f'{what}: undecodable message ({len(raw)} bytes: '
                                    f'{text})') from None
             names, position, velocity = tuple(msg.name), msg.position, msg.velocity
-        count = len(names)
-        if len(position) != count:
-            raise MessageError(f'{what}: position has {len(position)} values for {count} '
-                               f'joints')
-        if not all(map(_isfinite, position)):
-            raise MessageError(f'{what}: position has a non-finite value')
-        if not velocity:
-            velocity = (0.0,) * count
-        elif len(velocity) != count:
-            raise MessageError(f'{what}: velocity has {len(velocity)} values for {count} '
-                               f'joints')
-        elif not all(map(_isfinite, velocity)):
-            raise MessageError(f'{what}: velocity has a non-finite value')
-        return names, position, velocity
+        return joint_values(names, position, velocity)
 
     def _read_cdr(self, raw: bytes) -> tuple[tuple[str, ...], tuple[float, ...],
                                              tuple[float, ...]]:

@@ -252,24 +252,33 @@ def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, mon
 
 
 # ------------------------------------------------- what the faster cycle must keep
-def test_joint_feedback_update_arrays_matches_update():
-    """The per-name-list index gives what the dict merge gave: any order, subset, repeats."""
+def test_joint_feedback_update_values_is_a_merge_by_name():
+    """The per-name-list index gives what a dict merge gives: any order, subset, repeats."""
     from cob_icm_controller.ros.controller_node import JointFeedback
     import numpy as np
     steer = ['s0', 's1', 's2', 's3']
     drive = ['d0', 'd1', 'd2', 'd3']
     rng = random.Random(4)
-    a, b = JointFeedback(steer, drive), JointFeedback(steer, drive)
+    feedback = JointFeedback(steer, drive)
+    position = dict.fromkeys(steer + drive, np.nan)
+    velocity = dict.fromkeys(steer + drive, 0.0)
+    received = dict.fromkeys(steer + drive, -1)
     pool = steer + drive + ['elbow', 'wrist']
     for step in range(200):
         names = [rng.choice(pool) for _ in range(rng.randint(0, 12))]
-        pos = np.array([rng.uniform(-3, 3) for _ in names])
-        vel = np.array([rng.uniform(-3, 3) for _ in names])
-        hit = a.update({n: (float(p), float(v)) for n, p, v in zip(names, pos, vel)}, step)
-        assert b.update_arrays(tuple(names), pos, vel, step) == hit
-        np.testing.assert_array_equal(a.position, b.position)
-        np.testing.assert_array_equal(a.velocity, b.velocity)
-        np.testing.assert_array_equal(a.received_ns, b.received_ns)
+        pos = [rng.uniform(-3, 3) for _ in names]
+        vel = [rng.uniform(-3, 3) for _ in names]
+        merged = {n: (p, v) for n, p, v in zip(names, pos, vel)}   # a repeat: the last counts
+        hit = False
+        for name, (p, v) in merged.items():
+            if name in position:
+                position[name], velocity[name], received[name] = p, v, step
+                hit = True
+        assert feedback.update_values(tuple(names), pos, vel, step) == hit
+        np.testing.assert_array_equal(feedback.position, list(position.values()))
+        np.testing.assert_array_equal(feedback.velocity, list(velocity.values()))
+        np.testing.assert_array_equal(feedback.received_ns, list(received.values()))
+        assert feedback.complete == (min(received.values()) >= 0)
 
 
 def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
