@@ -429,7 +429,13 @@ class IcmControllerNode(Node):
             if self._throttle('joint_states refused'):
                 self.get_logger().warning(f'refused {exc}')
             return
-        self.feedback.update_values(names, position, velocity, self._now_ns())
+        now_ns = self._now_ns()
+        if now_ns == 0 and self._sim_time:
+            # simulated time before the first /clock (fake_base publishes a step's
+            # joint_states before its /clock): the receive time is unknown, and stamped 0
+            # it would read as half a second old at the first cycle (a spurious "lost")
+            return
+        self.feedback.update_values(names, position, velocity, now_ns)
 
     def _on_cycle(self) -> None:
         now_ns = self._now_ns()

@@ -230,3 +230,38 @@ def test_cheap_clock_is_the_node_clock_simulated_or_not(context, executor):
         for node in (ctrl, tap):
             executor.remove_node(node)
             node.destroy_node()
+
+
+def test_joint_states_before_the_first_clock_are_not_taken_for_old(context, executor):
+    """On simulated time a JointState before any /clock has no receive time; stamped 0 it
+    read as half a second old at the first cycle: a spurious "joint_states lost"."""
+    ctrl = IcmControllerNode(context=context, overrides={**cob3('icm_controller'),
+                                                         'use_sim_time': True})
+    tap = Tap(context, {}, use_sim_time=False)
+    for node in (ctrl, tap):
+        executor.add_node(node)
+    try:
+        names = ctrl.feedback.names
+        state = JointState(name=names, position=[0.0] * len(names),
+                           velocity=[0.0] * len(names))
+        pub = tap.create_publisher(JointState, 'joint_states', QOS)
+        wait_for(executor, lambda: pub.get_subscription_count() >= 1, what='discovery')
+        pub.publish(state)
+        for _ in range(20):                       # let it be delivered (no clock yet)
+            executor.spin_once(timeout_sec=0.01)
+        clock = Clock()
+        for t_ns in range(1_000_000_000, 1_500_000_001, 10_000_000):   # 1 s .. 1.5 s
+            clock.clock.sec, clock.clock.nanosec = divmod(t_ns, 1_000_000_000)
+            tap.publish('/clock', clock)
+            pub.publish(state)
+            wait_for(executor, lambda: ctrl.get_clock().now().nanoseconds >= t_ns,
+                     what='/clock')
+            for _ in range(3):
+                executor.spin_once(timeout_sec=0.0)
+        wait_for(executor, lambda: ctrl.started, what='the controller started')
+        assert ctrl.feedback_losses == 0
+        assert not ctrl.feedback_lost
+    finally:
+        for node in (ctrl, tap):
+            executor.remove_node(node)
+            node.destroy_node()
