@@ -350,9 +350,9 @@ class IcmControllerNode(Node):
         # ROS time reads) while no simulated time overrides it: rclpy's Clock.now() costs
         # some us, at 100 joint_states a second; a clock change (use_sim_time set or unset)
         # is noted by a jump callback, called as rclpy switches the override
-        self._clock = self.get_clock()
-        self._sim_time = self._clock.ros_time_is_active
-        self._clock_jumps = self._clock.create_jump_callback(
+        self._node_clock = self.get_clock()
+        self._sim_time = self._node_clock.ros_time_is_active
+        self._clock_jumps = self._node_clock.create_jump_callback(
             JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
             post_callback=self._on_clock_change)
         self.controller = s.make_controller()
@@ -398,12 +398,12 @@ class IcmControllerNode(Node):
     # ----------------------------------------------------------------- callbacks
     def _on_clock_change(self, jump) -> None:
         """Note whether simulated time now drives the node clock (use_sim_time changed)."""
-        self._sim_time = self._clock.ros_time_is_active
+        self._sim_time = self._node_clock.ros_time_is_active
 
     def _now_ns(self) -> int:
         """Return the node clock's time (ns): the same as ``get_clock().now().nanoseconds``."""
         if self._sim_time:
-            return self._clock.now().nanoseconds
+            return self._node_clock.now().nanoseconds
         return time.time_ns()
 
     def _on_twist(self, source: Source, msg: Twist) -> None:
