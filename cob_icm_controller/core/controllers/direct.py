@@ -40,9 +40,8 @@ class DirectController(FastPathMixin, Controller):
         limited = self.limited_target(target)
         if self._cache_target[0] is not limited:
             values = limited.tolist()
-            u = model.axis_direction(values[1], values[2])
-            self._cache_target = (limited, values, float(model.max_rho(values[1], values[2])),
-                                  (u[..., 0].tolist(), u[..., 1].tolist()))
+            self._cache_target = (limited, values, model.max_rho_value(values[1], values[2]),
+                                  model.axis_direction_lists(values[1], values[2]))
         _, (rho_d, phi_d, theta_d), rho_max, (ux, uy) = self._cache_target
         rho = self.rho_control.step(rho_d, dt, rho_max)
         self.phi, self.theta = phi_d, theta_d
