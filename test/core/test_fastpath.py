@@ -11,6 +11,7 @@ import pytest
 from cob_icm_controller.core.base import BaseConfig, BaseModel, WheelCommand, WheelState
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import ControllerConfig, make_controller
+from cob_icm_controller.core.controllers.common import limit_targets
 from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
 from cob_icm_controller.core.potential import (PotentialGains, pairwise_sum, repulsive_force,
                                                repulsive_force_scalar)
@@ -68,6 +69,20 @@ def test_scalar_steering_equals_numpy(phi, theta, phi_dot, theta_dot, layout):
     assert np.array_equal(np.isfinite(steer_rate), finite)
     _same(np.array(steer_rate)[finite], rate_n[finite])
     assert rho_max == pytest.approx(rho_max_n, rel=1e-12)
+
+
+@given(st.floats(-1.0, 5.0), angle, theta_value, layouts)
+def test_scalar_target_limit_equals_numpy(rho, phi, theta, layout):
+    model = BaseModel(LAYOUTS[layout])
+    ux, uy = model.axis_direction_lists(phi, theta)
+    u = model.axis_direction(phi, theta)
+    _same(ux, u[..., 0])
+    _same(uy, u[..., 1])
+    assert model.max_rho_value(phi, theta) == pytest.approx(float(model.max_rho(phi, theta)),
+                                                            rel=1e-12)
+    ctrl = make_controller('paper', model, ControllerConfig(), 0.05)
+    target = [rho, phi, theta]
+    _same(ctrl.limited_target(target), limit_targets(model, np.array(target)))
 
 
 @given(angle, theta_value, st.lists(st.floats(-20.0, 20.0), min_size=6, max_size=6), layouts)
