@@ -121,6 +121,7 @@ class Controller:
         self.debug = {'error': np.zeros(2), 'force': np.zeros(2), 'velocity': np.zeros(2)}
         self._target_key = None
         self._target_limited = np.zeros(3)
+        self._target_rho_max = 0.0      # max_rho at the limited target's (phi, theta)
         self.aligning = False
         self._align_goal = np.zeros(n)
 
@@ -136,7 +137,7 @@ class Controller:
             self._target_key = key
             # limit_targets for one target, on floats (the same to the last bit)
             rho, phi, theta = key
-            rho_max = self.model.max_rho_value(phi, theta)
+            rho_max = self._target_rho_max = self.model.max_rho_value(phi, theta)
             self._target_limited = np.array([min(max(rho, 0.0), rho_max), phi, theta])
         return self._target_limited
 

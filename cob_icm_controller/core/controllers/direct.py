@@ -40,7 +40,8 @@ class DirectController(FastPathMixin, Controller):
         limited = self.limited_target(target)
         if self._cache_target[0] is not limited:
             values = limited.tolist()
-            self._cache_target = (limited, values, model.max_rho_value(values[1], values[2]),
+            # limited_target has just worked out max_rho at the target's (phi, theta)
+            self._cache_target = (limited, values, self._target_rho_max,
                                   model.axis_direction_lists(values[1], values[2]))
         _, (rho_d, phi_d, theta_d), rho_max, (ux, uy) = self._cache_target
         rho = self.rho_control.step(rho_d, dt, rho_max)
