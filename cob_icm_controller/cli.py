@@ -12,9 +12,7 @@ import math
 import os
 import sys
 
-
-class CliError(Exception):
-    """A user-facing failure: printed as one line, exit status 1."""
+from .errors import CliError
 
 
 class _Parser(argparse.ArgumentParser):

@@ -11,6 +11,8 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from ..errors import BagError
+
 __all__ = [
     'BagError',
     'canonical_type_name',
@@ -21,14 +23,6 @@ __all__ = [
     'type_hash',
     'type_name_of',
 ]
-
-
-class BagError(ValueError):
-    """A bag, a path or a message type could not be used; the message is one line."""
-
-    def __init__(self, message: str) -> None:
-        """Keep the message on one line."""
-        super().__init__(' '.join(str(message).split()))
 
 
 # 'pkg/Type', 'pkg/msg/Type' (and 'pkg/srv/Type' for service event types).

@@ -26,11 +26,8 @@ import math
 
 import numpy as np
 
+from ..errors import ConfigError
 from .angles import TWO_PI, diff, wrap
-
-
-class ConfigError(ValueError):
-    """A configuration value is out of its accepted range."""
 
 
 COB3_AXES = ((0.235, 0.185), (-0.235, 0.185), (-0.235, -0.185), (0.235, -0.185))

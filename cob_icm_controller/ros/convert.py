@@ -23,9 +23,10 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.base import WheelCommand, WheelState
+from ..errors import CobIcmError
 
 
-class MessageError(ValueError):
+class MessageError(CobIcmError, ValueError):
     """A message cannot be used; the text says why (one line)."""
 
 

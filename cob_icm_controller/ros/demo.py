@@ -48,6 +48,7 @@ from ..core.base import BaseModel, ConfigError
 from ..core.config import resolve_config
 from ..core.metrics import compute_metrics
 from ..core.scenarios import make_scenario
+from ..errors import CobIcmError
 from . import convert
 from .controller_node import IcmControllerNode
 from .fake_base_node import FakeBaseNode
@@ -57,7 +58,7 @@ from .runtime import QOS, StartupError, one_line, parameter_list
 from .scenario_player import ScenarioPlayerNode
 
 
-class DemoError(ValueError):
+class DemoError(CobIcmError, ValueError):
     """The demo cannot run; the message is one line."""
 
 

@@ -26,8 +26,10 @@ from typing import Callable, Sequence
 
 from rclpy.executors import Executor, TimeoutException
 
+from ..errors import CobIcmError
 
-class LockstepTimeout(RuntimeError):
+
+class LockstepTimeout(CobIcmError, RuntimeError):
     """A node did not react within the wall-clock allowance."""
 
 

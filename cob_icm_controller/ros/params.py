@@ -33,7 +33,7 @@ from ..core.scenarios import SCENARIOS
 from .runtime import StartupError
 
 
-class ParameterError(StartupError, ValueError):
+class ParameterError(StartupError, ConfigError):
     """A parameter value is unusable; the message is one line naming it and its range."""
 
 

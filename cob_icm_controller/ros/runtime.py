@@ -22,6 +22,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from ..errors import CobIcmError
+
 #: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE,
@@ -130,7 +132,7 @@ class TimerKeeper:
                 timer.callback()
 
 
-class StartupError(Exception):
+class StartupError(CobIcmError):
     """A node cannot start (bad parameter, bad argument): printed as one line, exit 1."""
 
 
