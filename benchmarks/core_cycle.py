@@ -3,9 +3,7 @@
 Run: ./run python benchmarks/core_cycle.py
 Prints the median and p99 (us) of one controller step, measured on a random-target run of
 each controller for N = 4, 8, 16 and 64 wheels (on an ellipse, Care-O-bot 3 modules), and
-the plant's integration of one 50 ms cycle, all in one run.  For the controllers with a
-pure-Python fast path (paper, direct) the last column is the same step done with numpy
-(``step_numpy``, the code before the fast path), measured in the same run.
+the plant's integration of one 50 ms cycle, all in one run.
 """
 
 import math
@@ -27,7 +25,7 @@ def layout(n: int) -> BaseConfig:
     return BaseConfig(axes=tuple((0.3 * math.cos(a), 0.24 * math.sin(a)) for a in angles))
 
 
-def measure(name: str, base: BaseConfig, cycles: int = 1500, method: str = 'step'):
+def measure(name: str, base: BaseConfig, cycles: int = 1500):
     """Return per-cycle controller and plant times (us) over a random run."""
     model = BaseModel(base)
     ctrl = make_controller(name, model, ControllerConfig(), 0.05)
@@ -36,7 +34,7 @@ def measure(name: str, base: BaseConfig, cycles: int = 1500, method: str = 'step
     scenario = make_scenario('random', cycles * 0.05, seed=1)
     t_ctrl, t_plant = [], []
     state = plant.state
-    step = getattr(ctrl, method)
+    step = ctrl.step
     for k in range(cycles):
         target = scenario.target(k * 0.05)
         t0 = time.perf_counter()
@@ -53,7 +51,7 @@ def measure(name: str, base: BaseConfig, cycles: int = 1500, method: str = 'step
 def main() -> None:
     """Print the table."""
     print(f'{"controller":<10}{"wheels":>7}{"step median us":>16}{"step p99 us":>13}'
-          f'{"plant median us":>17}{"vs paper N=4":>14}{"numpy step median us":>22}')
+          f'{"plant median us":>17}{"vs paper N=4":>14}')
     reference = None
     for name in sorted(CONTROLLERS):
         for n in (4, 8, 16, 64):
@@ -62,12 +60,8 @@ def main() -> None:
             if name == 'paper' and n == 4:
                 reference = med
             ratio = f'{med / reference:.2f}x' if reference else '—'
-            numpy_step = '—'
-            if hasattr(CONTROLLERS[name], 'step_numpy'):
-                slow = float(np.median(measure(name, layout(n), method='step_numpy')[0]))
-                numpy_step = f'{slow:.0f} ({slow / med:.1f}x)'
             print(f'{name:<10}{n:>7}{med:>16.0f}{np.percentile(ctrl, 99):>13.0f}'
-                  f'{np.median(plant):>17.0f}{ratio:>14}{numpy_step:>22}')
+                  f'{np.median(plant):>17.0f}{ratio:>14}')
 
 
 if __name__ == '__main__':

@@ -209,74 +209,10 @@ class BaseModel:
         c, s = np.cos(theta), np.sin(theta) / self.d_max
         return np.stack([c * np.cos(phi) - s * self.y, c * np.sin(phi) + s * self.x], axis=-1)
 
-    def steer_angles(self, axis_velocity, current) -> tuple[np.ndarray, np.ndarray]:
-        """Choose the steering angles for the given axis velocities (eq 9).
-
-        Of ``psi`` and ``psi + pi`` (drive reversed) the one needing the least steering from
-        ``current`` (rad, continuous) is taken.  Where an axis does not move the wheel keeps
-        its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for reversed drive.
-        """
-        v = np.asarray(axis_velocity, dtype=float)
-        current = np.asarray(current, dtype=float)
-        speed = np.hypot(v[..., 0], v[..., 1])
-        psi = np.arctan2(v[..., 1], v[..., 0])
-        forward = diff(psi, current)
-        # psi + pi, wrapped, differenced: forward shifted by pi into [-pi, pi)
-        backward = np.where(forward < 0.0, forward + np.pi, forward - np.pi)
-        use_back = np.abs(backward) < np.abs(forward)
-        delta = np.where(use_back, backward, forward)
-        moving = speed > 1e-9
-        angle = np.where(moving, current + delta, current)
-        sign = np.where(moving & use_back, -1.0, 1.0)
-        return angle, sign
-
-    def drive_rates(self, twist, steer_angle, steer_rate) -> np.ndarray:
-        """Return the drive-motor rates (rad/s) that roll each wheel without slip (eq 11).
-
-        Includes the compensation of the sideways offset (the contact point moves along the
-        rolling direction when the module turns) and of the steer/drive gear coupling.
-        """
-        v = self.axis_velocity(twist)
-        t = np.asarray(twist, dtype=float)
-        psi = np.asarray(steer_angle, dtype=float)
-        steer_rate = np.asarray(steer_rate, dtype=float)
-        along = np.cos(psi) * v[..., 0] + np.sin(psi) * v[..., 1]
-        wheel = (along - self.d_w * (t[..., 2:3] + steer_rate)) / self.r
-        return wheel + self.coupling * steer_rate
-
-    def icm_steering(self, phi: float, theta: float, phi_dot: float, theta_dot: float):
-        """Return ``(ux, uy, steer_rate, rho_max)`` for one ICM state: the loop's fast path.
-
-        ``(ux, uy)`` (N,) are the axis velocities per unit rho (their direction is eq 9's
-        steering angle), ``steer_rate`` (N,) is eq 10 (inf on a steering axis) and
-        ``rho_max`` the drive-limited rho of :meth:`max_rho`.  Scalars in, one pass of numpy.
-        """
-        cp, sp, ct, st = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta)
-        sd = st / self.d_max
-        ux = ct * cp - sd * self.y
-        uy = ct * sp + sd * self.x
-        cd = ct / self.d_max
-        dux = -ct * sp * phi_dot + (-st * cp * theta_dot) - cd * theta_dot * self.y
-        duy = ct * cp * phi_dot + (-st * sp * theta_dot) + cd * theta_dot * self.x
-        norm2 = ux * ux + uy * uy
-        with np.errstate(divide='ignore', invalid='ignore'):
-            steer_rate = (ux * duy - uy * dux) / norm2
-        speed = np.sqrt(norm2)
-        rho_max = self.config.max_drive_rate * self.r / (
-            float(speed.max()) + abs(self.d_w) * abs(sd))
-        return ux, uy, steer_rate, rho_max
-
-    def icm_drive_rates(self, rho: float, theta: float, ux, uy, steer_angle, steer_rate):
-        """Return eq 11's drive rates for rho times the unit axis velocities (ux, uy)."""
-        along = rho * (np.cos(steer_angle) * ux + np.sin(steer_angle) * uy)
-        omega = rho * math.sin(theta) / self.d_max
-        return (along - self.d_w * (omega + steer_rate)) / self.r + self.coupling * steer_rate
-
-    # ------------------------------------------------ scalar fast paths (lists)
+    # ------------------------------------------------- per-cycle work (lists)
     # The controllers' per-cycle work on N ~ 4 wheels, written with Python floats: numpy's
-    # per-call overhead dominated on arrays that small.  Each does the same floating-point
-    # operations in the same order as its numpy counterpart above (so the results are the
-    # same to the last bit, tested in test/core/test_fastpath.py), on lists of N floats.
+    # per-call overhead outweighs its arithmetic on arrays that small.  The tests hold each
+    # to an array form of the same equation (test/core/numpy_oracles.py).
 
     def geometry_lists(self) -> tuple[list, list]:
         """Return the steering-axis positions as two lists of floats ``(x, y)``."""
@@ -284,11 +220,12 @@ class BaseModel:
 
     def icm_steering_lists(self, phi: float, theta: float, phi_dot: float,
                            theta_dot: float, xs=None, ys=None):
-        """Return :meth:`icm_steering` as ``(ux, uy, steer_rate, rho_max)`` with lists.
+        """Return ``(ux, uy, steer_rate, rho_max)`` for one ICM state and its rate.
 
-        ``xs``/``ys`` are :meth:`geometry_lists` (computed when omitted).  On a steering
-        axis (``|u_i| = 0``) the steer rate is nan, where numpy's division gives nan or inf:
-        callers treat every non-finite value alike.
+        ``ux``, ``uy`` (lists of N) are the axis velocities per unit rho (their direction is
+        eq 9's steering angle), ``steer_rate`` is eq 10 and ``rho_max`` the drive-limited
+        rho of :meth:`max_rho`.  ``xs``/``ys`` are :meth:`geometry_lists` (computed when
+        omitted).  On a steering axis (``|u_i| = 0``) the steer rate is nan.
         """
         if xs is None:
             xs, ys = self.geometry_lists()
@@ -322,10 +259,12 @@ class BaseModel:
 
     @staticmethod
     def steer_angles_lists(ux, uy, current) -> tuple[list, list]:
-        """Return :meth:`steer_angles` for axis velocities ``(ux, uy)`` as two lists.
+        """Choose the steering angles for axis velocities ``(ux, uy)`` (eq 9), as two lists.
 
-        ``current`` is a sequence of N floats.  The "moving" test uses math.hypot, which may
-        differ from numpy's hypot in the last bit; it only decides ``speed > 1e-9``.
+        Of ``psi`` and ``psi + pi`` (drive reversed) the one needing the least steering from
+        ``current`` (N floats, rad, continuous) is taken.  Where an axis does not move the
+        wheel keeps its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for
+        reversed drive.
         """
         pi, two_pi = math.pi, TWO_PI
         atan2, hypot = math.atan2, math.hypot
@@ -341,15 +280,6 @@ class BaseModel:
                 angle.append(cur)
                 sign.append(1.0)
         return angle, sign
-
-    def icm_drive_rates_lists(self, rho: float, theta: float, ux, uy, steer_angle,
-                              steer_rate) -> list:
-        """Return :meth:`icm_drive_rates` for lists of N floats, as a list."""
-        cos, sin = math.cos, math.sin
-        omega = rho * math.sin(theta) / self.d_max
-        d_w, r, coupling = self.d_w, self.r, self.coupling
-        return [(rho * (cos(s) * u + sin(s) * v) - d_w * (omega + w)) / r + coupling * w
-                for u, v, s, w in zip(ux, uy, steer_angle, steer_rate)]
 
     def wheel_rates(self, steer_rate, drive_rate) -> np.ndarray:
         """Return the wheels' own rolling rates (rad/s) from motor rates (coupling removed)."""
@@ -432,24 +362,6 @@ class BaseModel:
         demand = (np.hypot(u[..., 0], u[..., 1])
                   + abs(self.d_w) * np.abs(np.sin(np.asarray(theta)))[..., None] / self.d_max)
         return self.config.max_drive_rate * self.r / np.max(demand, axis=-1)
-
-    def axis_direction_lists(self, phi: float, theta: float) -> tuple[list, list]:
-        """Return :meth:`axis_direction` of one ICM as two lists ``(ux, uy)``, bit for bit."""
-        ct = math.cos(theta)
-        c_x, c_y, sd = ct * math.cos(phi), ct * math.sin(phi), math.sin(theta) / self.d_max
-        xs, ys = self.geometry_lists()
-        return [c_x - sd * y for y in ys], [c_y + sd * x for x in xs]
-
-    def max_rho_value(self, phi: float, theta: float) -> float:
-        """Return :meth:`max_rho` of one ICM as a float, the same to the last bit.
-
-        The axis speeds go through np.hypot as in :meth:`max_rho` (math.hypot can differ
-        in the last bit); the rest is the same arithmetic on floats.
-        """
-        ux, uy = self.axis_direction_lists(phi, theta)
-        extra = abs(self.d_w) * abs(math.sin(theta)) / self.d_max
-        demand = max(speed + extra for speed in np.hypot(ux, uy).tolist())
-        return self.config.max_drive_rate * self.r / demand
 
     def fit_icm(self, steer_angle) -> tuple[float, float, float]:
         """Return the (phi, theta) whose steering angles best match ``steer_angle`` mod pi.

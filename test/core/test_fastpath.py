@@ -18,6 +18,8 @@ from cob_icm_controller.core.potential import (PotentialGains, pairwise_sum, rep
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 
+import numpy_oracles as oracle
+
 LAYOUTS = {name: load_all(name)[0] for name in ('cob3', 'tri3', 'hex6')}
 layouts = st.sampled_from(sorted(LAYOUTS))
 angle = st.floats(-math.pi, math.pi)
@@ -62,7 +64,7 @@ def test_scalar_steering_equals_numpy(phi, theta, phi_dot, theta_dot, layout):
     xs, ys = model.geometry_lists()
     ux, uy, steer_rate, rho_max = model.icm_steering_lists(phi, theta, phi_dot, theta_dot,
                                                            xs, ys)
-    ux_n, uy_n, rate_n, rho_max_n = model.icm_steering(phi, theta, phi_dot, theta_dot)
+    ux_n, uy_n, rate_n, rho_max_n = oracle.icm_steering(model, phi, theta, phi_dot, theta_dot)
     _same(ux, ux_n)
     _same(uy, uy_n)
     finite = np.isfinite(rate_n)
@@ -74,12 +76,6 @@ def test_scalar_steering_equals_numpy(phi, theta, phi_dot, theta_dot, layout):
 @given(st.floats(-1.0, 5.0), angle, theta_value, layouts)
 def test_scalar_target_limit_equals_numpy(rho, phi, theta, layout):
     model = BaseModel(LAYOUTS[layout])
-    ux, uy = model.axis_direction_lists(phi, theta)
-    u = model.axis_direction(phi, theta)
-    _same(ux, u[..., 0])
-    _same(uy, u[..., 1])
-    assert model.max_rho_value(phi, theta) == pytest.approx(float(model.max_rho(phi, theta)),
-                                                            rel=1e-12)
     ctrl = make_controller('paper', model, ControllerConfig(), 0.05)
     target = [rho, phi, theta]
     _same(ctrl.limited_target(target), limit_targets(model, np.array(target)))
@@ -92,7 +88,7 @@ def test_scalar_steer_angles_equal_numpy(phi, theta, current, layout):
     current = np.array(current[:model.n])
     angle_s, sign_s = model.steer_angles_lists(u[:, 0].tolist(), u[:, 1].tolist(),
                                                current.tolist())
-    angle_n, sign_n = model.steer_angles(u, current)
+    angle_n, sign_n = oracle.steer_angles(model, u, current)
     _same(angle_s, angle_n)
     _same(sign_s, sign_n)
 
@@ -122,13 +118,14 @@ targets = st.tuples(st.floats(0.0, 2.0), angle, theta_value)
 @given(state_values, st.lists(targets, min_size=1, max_size=6))
 @settings(max_examples=150, deadline=None)
 def test_paper_step_equals_the_numpy_composition(state, sequence):
-    """step (floats) against step_numpy: attractive_force, repulsive_force, icm_steering,
-    steer_angles, icm_drive_rates and Controller._command, over random states and layouts."""
+    """step (floats) against the array composition: attractive_force, repulsive_force,
+    icm_steering, steer_angles, icm_drive_rates and Controller._command, over random states
+    and layouts."""
     fast, reference = _random_controllers(*state)
     for target in sequence:
         target = np.array(target)
         a = fast.step(target)
-        b = reference.step_numpy(target)
+        b = oracle.paper_step(reference, target)
         _same_command(a, b)
         _same_command(fast.last, reference.last)
         for name in ('error', 'force', 'velocity'):
@@ -145,13 +142,14 @@ def test_closed_loop_equals_the_numpy_step(controller, layout):
     model = BaseModel(base)
     scenario = make_scenario('random', 60.0, seed=4)
     runs = []
-    for method in ('step', 'step_numpy'):
+    for step in (lambda ctrl, target, state: ctrl.step(target, state),
+                 lambda ctrl, target, state: oracle.STEPS[controller](ctrl, target)):
         ctrl = make_controller(controller, model, ControllerConfig(), 0.05)
         plant = WheelModulePlant(base, PlantConfig())
         ctrl.reset(plant.state)
         state, commands = plant.state, []
         for k in range(1200):
-            cmd = getattr(ctrl, method)(scenario.target(k * 0.05), state)
+            cmd = step(ctrl, scenario.target(k * 0.05), state)
             plant.command(cmd)
             state = plant.advance(0.05)
             commands.append(cmd)

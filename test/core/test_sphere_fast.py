@@ -21,6 +21,8 @@ from cob_icm_controller.core.controllers.sphere import LANDING_BLEND, _exp
 from cob_icm_controller.core.plant import WheelModulePlant
 from cob_icm_controller.core.scenarios import make_scenario
 
+import numpy_oracles as oracle
+
 
 # ------------------------------------------------------------ numpy reference
 def _ref_unit(v):
@@ -105,7 +107,7 @@ class _Reference:
         basis = _ref_basis(n)
         ux, uy, q, w = self.wheel_terms(n)
         qb = q @ basis
-        psi, sign = model.steer_angles(np.stack([ux, uy], -1), self.psi)
+        psi, sign = oracle.steer_angles(model, np.stack([ux, uy], -1), self.psi)
         g = (sign * np.hypot(ux, uy) - model.d_w * n[2] / model.d_max) / model.r
         gb = ((sign[:, None] * w) @ basis - model.d_w / model.d_max * basis[2]) / model.r
         return qb, basis, psi, g, gb

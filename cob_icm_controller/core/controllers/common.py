@@ -135,9 +135,9 @@ class Controller:
         key = (float(target[0]), float(target[1]), float(target[2]))
         if key != self._target_key:
             self._target_key = key
-            # limit_targets for one target, on floats (the same to the last bit)
+            # limit_targets for one target
             rho, phi, theta = key
-            rho_max = self._target_rho_max = self.model.max_rho_value(phi, theta)
+            rho_max = self._target_rho_max = float(self.model.max_rho(phi, theta))
             self._target_limited = np.array([min(max(rho, 0.0), rho_max), phi, theta])
         return self._target_limited
 
@@ -149,8 +149,9 @@ class Controller:
         self.phi, self.theta = phi, theta
         # wheels that fit no ICM are first turned to the fitted configuration, at rest
         self.aligning = err > FIT_TOLERANCE
-        self._align_goal = model.steer_angles(model.axis_direction(phi, theta),
-                                              measured.steer_angle)[0]
+        u = model.axis_direction(phi, theta)
+        self._align_goal = np.array(model.steer_angles_lists(
+            u[:, 0].tolist(), u[:, 1].tolist(), measured.steer_angle.tolist())[0])
         self.phi_dot = self.theta_dot = 0.0
         self.rho_control.rho = float(twist_norm(twist, model.d_max))
         self.rho_control.rho_dot = 0.0

@@ -4,10 +4,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
-from ..base import WheelCommand, WheelState
-from ..icm import icm_to_twist
 from .common import Controller, FastPathMixin
 
 
@@ -32,7 +28,7 @@ class DirectController(FastPathMixin, Controller):
         self._cache_target = (None, None, None, None)
 
     def _step_values(self, target) -> None:
-        """Do :meth:`step_numpy` with Python floats over the wheels; store the set points."""
+        """Turn each wheel towards the target's angle within its rate; store the set points."""
         model, dt = self.model, self.dt
         if self._cache_model[0] is not model:
             self._cache_model = (model,) + model.geometry_lists()
@@ -41,13 +37,14 @@ class DirectController(FastPathMixin, Controller):
         if self._cache_target[0] is not limited:
             values = limited.tolist()
             # limited_target has just worked out max_rho at the target's (phi, theta)
+            u = model.axis_direction(values[1], values[2])
             self._cache_target = (limited, values, self._target_rho_max,
-                                  model.axis_direction_lists(values[1], values[2]))
+                                  (u[:, 0].tolist(), u[:, 1].tolist()))
         _, (rho_d, phi_d, theta_d), rho_max, (ux, uy) = self._cache_target
         rho = self.rho_control.step(rho_d, dt, rho_max)
         self.phi, self.theta = phi_d, theta_d
         self.phi_dot = self.theta_dot = 0.0
-        # icm_to_twist
+        # the twist of the target ICM (core.icm.icm_to_twist)
         c = math.cos(theta_d)
         vx, vy = rho * c * math.cos(phi_d), rho * c * math.sin(phi_d)
         w = rho * math.sin(theta_d) / model.d_max
@@ -74,28 +71,3 @@ class DirectController(FastPathMixin, Controller):
             [la + 0.5 * (d + ld) * dt
              for la, d, ld in zip(last_drive_angle, drive_rate, last_drive_rate)],
             drive_rate, [(d - ld) / dt for d, ld in zip(drive_rate, last_drive_rate)]))
-
-    def step_numpy(self, target, measured: WheelState | None = None) -> WheelCommand:
-        """Return the set points for one cycle towards ``target`` (rho, phi, theta).
-
-        The numpy form of the step (the reference for the fast path).
-        """
-        if self.aligning:
-            return self._align_command()
-        model, dt = self.model, self.dt
-        rho_d, phi_d, theta_d = self.limited_target(target)
-        rho = self.rho_control.step(rho_d, dt, float(model.max_rho(phi_d, theta_d)))
-        self.phi, self.theta = float(phi_d), float(theta_d)
-        self.phi_dot = self.theta_dot = 0.0
-        twist = icm_to_twist(rho, phi_d, theta_d, model.d_max)
-        desired, _ = model.steer_angles(model.axis_direction(phi_d, theta_d),
-                                        self.last.steer_angle)
-        limit = model.config.max_steer_rate
-        steer_rate = np.clip((desired - self.last.steer_angle) / dt, -limit, limit)
-        steer = self.last.steer_angle + steer_rate * dt
-        drive_rate = model.drive_rates(twist, desired, steer_rate)
-        peak = float(np.max(np.abs(drive_rate)))
-        if peak > model.config.max_drive_rate:           # desaturate, keep the ratios
-            drive_rate = drive_rate * (model.config.max_drive_rate / peak)
-        self.debug = {'error': np.zeros(2), 'force': np.zeros(2), 'velocity': np.zeros(2)}
-        return self._command(steer, steer_rate, drive_rate)

@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 from ..angles import TWO_PI, wrap_scalar
-from ..base import WheelCommand, WheelState
-from ..potential import attractive_force, repulsive_force, repulsive_force_scalar
+from ..potential import repulsive_force_scalar
 from .common import Controller, FastPathMixin
 
-HALF_PI = 0.5 * np.pi
+HALF_PI = 0.5 * math.pi
 
 
 class PaperController(FastPathMixin, Controller):
@@ -36,9 +33,8 @@ class PaperController(FastPathMixin, Controller):
     def _step_values(self, target) -> None:
         """Advance the ICM one step towards ``target``; store the wheel set points.
 
-        Computed with Python floats over the N wheels (numpy's per-call overhead was most
-        of the cost on arrays this small); :meth:`step_numpy` is the same step composed of
-        the numpy functions and gives the same numbers.
+        Computed with Python floats over the N wheels: numpy's per-call overhead outweighs
+        its arithmetic on arrays this small.
         """
         gains = self.config.gains
         dt = self.dt
@@ -71,8 +67,10 @@ class PaperController(FastPathMixin, Controller):
         mass = gains.virtual_mass
         v_phi = phi_dot0 + f_phi / mass * dt
         v_theta = theta_dot0 + f_theta / mass * dt
-        # eq 21's nu caps the attraction only; the speed itself is held to v_max as well
-        # (see step_numpy)
+        # eq 21's nu "ensures that the velocity does not exceed a certain limit": it caps
+        # the attraction; a repulsive force (1/r^3 near a singular point, e.g. when the
+        # wheels start out near one) could still drive the ICM arbitrarily fast, so the
+        # speed itself is held to v_max as well
         speed = math.hypot(v_phi, v_theta)
         if speed > gains.v_max:
             factor = gains.v_max / speed
@@ -118,42 +116,3 @@ class PaperController(FastPathMixin, Controller):
             drive_accel.append((d - ld) / dt)
         self._set_last_values((steer, steer_rate, steer_accel, drive_angle, drive_rate,
                                drive_accel))
-
-    def step_numpy(self, target, measured: WheelState | None = None) -> WheelCommand:
-        """Do :meth:`step` with the numpy functions (the reference for the fast path)."""
-        if self.aligning:
-            return self._align_command()
-        gains = self.config.gains
-        dt = self.dt
-        rho_d, phi_d, theta_d = self.limited_target(target)
-        x = np.array([self.phi, self.theta])
-        x_dot = np.array([self.phi_dot, self.theta_dot])
-        f_t, x_dot_d, _ = attractive_force(x, x_dot, np.array([phi_d, theta_d]), gains)
-        f_s = repulsive_force(x, self.singular, gains)
-        force = f_t + f_s
-        x_dot = x_dot + force / gains.virtual_mass * dt
-        # eq 21's nu "ensures that the velocity does not exceed a certain limit": it caps
-        # the attraction; a repulsive force (1/r^3 near a singular point, e.g. when the
-        # wheels start out near one) could still drive the ICM arbitrarily fast, so the
-        # speed itself is held to v_max as well
-        speed = math.hypot(x_dot[0], x_dot[1])
-        if speed > gains.v_max:
-            x_dot = x_dot * (gains.v_max / speed)
-        phi = wrap_scalar(self.phi + x_dot[0] * dt)
-        theta = self.theta + x_dot[1] * dt
-        if abs(theta) > HALF_PI:                # the plane ends at pure rotation
-            theta = float(np.clip(theta, -HALF_PI, HALF_PI))
-            x_dot[1] = 0.0
-        self.debug = {'error': np.array([wrap_scalar(phi_d - self.phi), theta_d - self.theta]),
-                      'force': force, 'velocity': x_dot.copy()}
-        self.phi, self.theta = phi, theta
-        self.phi_dot, self.theta_dot = float(x_dot[0]), float(x_dot[1])
-        ux, uy, steer_rate, rho_max = self.model.icm_steering(phi, theta, x_dot[0], x_dot[1])
-        rho = self.rho_control.step(rho_d, dt, rho_max)
-        steer, _ = self.model.steer_angles(np.stack([ux, uy], -1), self.last.steer_angle)  # eq 9
-        # on a steering axis eq 10 is unbounded: ask for what the angle step needs
-        if not np.all(np.isfinite(steer_rate)):
-            steer_rate = np.where(np.isfinite(steer_rate), steer_rate,
-                                  (steer - self.last.steer_angle) / dt)
-        drive_rate = self.model.icm_drive_rates(rho, theta, ux, uy, steer, steer_rate)  # eq 11
-        return self._command(steer, steer_rate, drive_rate)

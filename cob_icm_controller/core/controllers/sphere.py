@@ -347,7 +347,7 @@ class SphereController(FastPathMixin, Controller):
     def _steer_angles(self, ux, uy, speed):
         """Return the steering angles nearest the plan's current ones, and the drive signs.
 
-        :meth:`BaseModel.steer_angles` on floats, given the axis speeds ``np.hypot(ux, uy)``
+        :meth:`BaseModel.steer_angles_lists`, given the axis speeds ``np.hypot(ux, uy)``
         (math.hypot may differ from numpy's in the last bit).
         """
         pi, atan2 = math.pi, math.atan2
