@@ -28,6 +28,8 @@ setup(
     extras_require={
         'ros': ROS_WHEELS,
         'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+                 # test/test_lint.py, configured in ruff.toml
+                 'ruff>=0.6',
                  # test/ros/test_colcon.py: colcon-build the package the way a Jazzy
                  # workspace does and find its executables through the ament index
                  'colcon-core', 'colcon-ros', 'colcon-python-setup-py', 'colcon-bash',

@@ -1,0 +1,66 @@
+"""The shell blocks of README.md and docs/ marked runnable run as written.
+
+A block is marked by the line ``<!-- runnable -->`` right before its ```bash fence. Each
+runs with bash (``-euo pipefail``) in the repository root, where ``./run`` is, within a
+time limit; only blocks that take seconds are marked.
+"""
+
+from pathlib import Path
+import re
+import subprocess
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+MARK = '<!-- runnable -->'
+TIMEOUT = 180       # s for one block, the virtual environment's start-up included
+FENCE = re.compile(r'^```bash\s*$')
+
+
+def runnable_blocks(text: str):
+    """Yield ``(line number, code)`` of each marked bash block of a markdown text."""
+    lines = text.splitlines()
+    for i, line in enumerate(lines):
+        if line.strip() != MARK:
+            continue
+        if i + 1 >= len(lines) or not FENCE.match(lines[i + 1]):
+            raise ValueError(f'line {i + 1}: {MARK} is not followed by a ```bash fence')
+        body = []
+        for j in range(i + 2, len(lines)):
+            if lines[j].startswith('```'):
+                break
+            body.append(lines[j])
+        else:
+            raise ValueError(f'line {i + 2}: the bash block is not closed')
+        yield i + 2, '\n'.join(body) + '\n'
+
+
+def _documents():
+    return [ROOT / 'README.md'] + sorted((ROOT / 'docs').glob('*.md'))
+
+
+def _cases():
+    for path in _documents():
+        for line, code in runnable_blocks(path.read_text()):
+            yield pytest.param(code, id=f'{path.relative_to(ROOT)}:{line}')
+
+
+def test_the_readme_has_runnable_blocks():
+    assert len(list(runnable_blocks((ROOT / 'README.md').read_text()))) >= 2
+
+
+def test_the_block_reader():
+    text = f'a\n{MARK}\n```bash\necho one\necho two\n```\n```bash\nnot marked\n```\n'
+    assert list(runnable_blocks(text)) == [(3, 'echo one\necho two\n')]
+    with pytest.raises(ValueError, match='not followed'):
+        list(runnable_blocks(f'{MARK}\ntext\n'))
+
+
+@pytest.mark.parametrize('code', list(_cases()))
+def test_runnable_block(code):
+    result = subprocess.run(['bash', '-euo', 'pipefail', '-c', code], cwd=ROOT,
+                            capture_output=True, text=True, timeout=TIMEOUT,
+                            stdin=subprocess.DEVNULL)
+    assert result.returncode == 0, (
+        f'exit {result.returncode}\n--- stdout\n{result.stdout[-3000:]}'
+        f'\n--- stderr\n{result.stderr[-3000:]}')
