@@ -27,17 +27,14 @@ import math
 import numpy as np
 
 from .angles import TWO_PI, diff, wrap
+from .parameters import COB3_AXES, COB3_DRIVE_JOINTS, COB3_STEER_JOINTS  # noqa: F401
+from .parameters import bounds as _bounds, default as _default
 
 
 class ConfigError(ValueError):
     """A configuration value is out of its accepted range."""
 
 
-COB3_AXES = ((0.235, 0.185), (-0.235, 0.185), (-0.235, -0.185), (0.235, -0.185))
-COB3_STEER_JOINTS = ('fl_caster_rotation_joint', 'bl_caster_rotation_joint',
-                     'br_caster_rotation_joint', 'fr_caster_rotation_joint')
-COB3_DRIVE_JOINTS = ('fl_caster_r_wheel_joint', 'bl_caster_r_wheel_joint',
-                     'br_caster_r_wheel_joint', 'fr_caster_r_wheel_joint')
 
 
 def _check_range(name: str, value: float, low: float, high: float,
@@ -56,14 +53,15 @@ class BaseConfig:
 
     #: steering-axis positions (x, y) in the robot frame, m; front-left first, counter-clockwise
     axes: tuple = COB3_AXES
-    wheel_radius: float = 0.075            # m
-    wheel_offset: float = 0.022            # m, contact point left of the steering axis
-    steer_drive_coupling: float = 0.5      # wheel rad per steer rad, through the gear
-    d_max: float = 1.0                     # m, eq 3-8
-    max_steer_rate: float = 24.4           # rad/s
-    max_steer_accel: float = 100.0         # rad/s^2
-    max_drive_rate: float = 12.267         # rad/s, drive motor side
-    max_drive_accel: float = 20.0          # rad/s^2
+    # defaults, units and ranges: core/parameters.py
+    wheel_radius: float = _default('wheel_radius')
+    wheel_offset: float = _default('wheel_offset')
+    steer_drive_coupling: float = _default('steer_drive_coupling')
+    d_max: float = _default('d_max')
+    max_steer_rate: float = _default('max_steer_rate')
+    max_steer_accel: float = _default('max_steer_accel')
+    max_drive_rate: float = _default('max_drive_rate')
+    max_drive_accel: float = _default('max_drive_accel')
     steer_joints: tuple = COB3_STEER_JOINTS
     drive_joints: tuple = COB3_DRIVE_JOINTS
 
@@ -78,20 +76,17 @@ class BaseConfig:
         if len(axes) < 3 or any(len(a) != 2 for a in axes):
             raise ConfigError(f'parameter axes needs at least 3 (x, y) pairs, got {len(axes)}')
         for x, y in axes:
-            _check_range('axes', x, -100.0, 100.0)
-            _check_range('axes', y, -100.0, 100.0)
+            _check_range('axes', x, *_bounds('axes_x'))
+            _check_range('axes', y, *_bounds('axes_y'))
         axes = tuple((float(x), float(y)) for x, y in axes)
         object.__setattr__(self, 'axes', axes)
         for x, y in axes:
             if math.hypot(x, y) < 1e-3:
                 raise ConfigError('parameter axes: a steering axis at the base centre '
                                   'makes eq 13 undefined; offsets must be >= 1 mm')
-        _check_range('wheel_radius', self.wheel_radius, 0.0, 10.0, low_open=True)
-        _check_range('wheel_offset', self.wheel_offset, -1.0, 1.0)
-        _check_range('steer_drive_coupling', self.steer_drive_coupling, -10.0, 10.0)
-        _check_range('d_max', self.d_max, 0.0, 100.0, low_open=True)
-        for name in ('max_steer_rate', 'max_steer_accel', 'max_drive_rate', 'max_drive_accel'):
-            _check_range(name, getattr(self, name), 0.0, 1e4, low_open=True)
+        for name in ('wheel_radius', 'wheel_offset', 'steer_drive_coupling', 'd_max',
+                     'max_steer_rate', 'max_steer_accel', 'max_drive_rate', 'max_drive_accel'):
+            _check_range(name, getattr(self, name), *_bounds(name))
         n = len(axes)
         for name in ('steer_joints', 'drive_joints'):
             names = getattr(self, name)

@@ -24,23 +24,27 @@ import math
 import numpy as np
 
 from .base import BaseConfig, WheelCommand, WheelState, _check_range
+from .parameters import bounds as _bounds, default as _default
 
 
 @dataclass(frozen=True)
 class PlantConfig:
     """Plant settings (s, 1/s)."""
 
-    delay: float = 0.01                 # s, command delay (the paper's simulation)
-    step: float = 0.01                  # s, integration step, finer than the 50 ms cycle
-    steer_position_gain: float = 10.0   # 1/s, steering angle-error feedback
-    command_timeout: float = 0.5        # s, brake to rest when commands stop
+    # defaults, units and ranges: fake_base's in core/parameters.py
+    delay: float = _default('delay', 'fake_base')       # s, command delay
+    step: float = 1.0 / _default('rate_hz', 'fake_base')     # s, integration step
+    steer_position_gain: float = _default('steer_position_gain', 'fake_base')   # 1/s
+    command_timeout: float = _default('command_timeout', 'fake_base')   # s, then brake
 
     def __post_init__(self) -> None:
         """Validate every value."""
-        _check_range('delay', self.delay, 0.0, 10.0)
+        _check_range('delay', self.delay, *_bounds('delay', 'fake_base'))
         _check_range('step', self.step, 0.0, 1.0, low_open=True)
-        _check_range('steer_position_gain', self.steer_position_gain, 0.0, 1e3)
-        _check_range('command_timeout', self.command_timeout, 0.0, 1e3, low_open=True)
+        _check_range('steer_position_gain', self.steer_position_gain,
+                     *_bounds('steer_position_gain', 'fake_base'))
+        _check_range('command_timeout', self.command_timeout,
+                     *_bounds('command_timeout', 'fake_base'))
 
 
 class WheelModulePlant:

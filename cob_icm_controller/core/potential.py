@@ -14,6 +14,7 @@ import numpy as np
 
 from .angles import TWO_PI, diff, wrap_scalar
 from .base import _check_range
+from .parameters import bounds as _bounds, default as _default
 
 
 @dataclass(frozen=True)
@@ -24,21 +25,20 @@ class PotentialGains:
     paper; see config/cob3.yaml for why these defaults.
     """
 
-    k_p: float = 6.0                  # attraction per rad of error
-    eta: float = 8.0                  # repulsion strength, eq 16
-    r_0: float = 1.4                  # influence radius in units of the ellipse, eq 16
-    a: float = 0.5                    # rad, ellipse semi-axis along phi, eq 17
-    b: float = 0.15                   # rad, ellipse semi-axis along theta, eq 17
-    k_nu: float = 4.0                 # friction, eq 19
-    v_max: float = 1.5 * math.pi      # rad/s, ICM speed cap, eq 21
-    virtual_mass: float = 1.0         # the paper integrates force as acceleration: mass 1
+    # defaults, units and ranges: core/parameters.py
+    k_p: float = _default('k_p')                    # attraction per rad of error
+    eta: float = _default('eta')                    # repulsion strength, eq 16
+    r_0: float = _default('r_0')                    # influence radius in ellipse units
+    a: float = _default('a')                        # ellipse semi-axis along phi, eq 17
+    b: float = _default('b')                        # ellipse semi-axis along theta, eq 17
+    k_nu: float = _default('k_nu')                  # friction, eq 19
+    v_max: float = _default('v_max')                # ICM speed cap, eq 21
+    virtual_mass: float = _default('virtual_mass')  # the paper integrates with mass 1
 
     def __post_init__(self) -> None:
         """Validate every gain; raise ConfigError naming the first bad one."""
-        for name, low, high in (('k_p', 0.0, 1e4), ('eta', 0.0, 1e4), ('r_0', 0.0, 100.0),
-                                ('a', 0.0, 10.0), ('b', 0.0, 10.0), ('k_nu', 0.0, 1e4),
-                                ('v_max', 0.0, 1e3), ('virtual_mass', 0.0, 1e3)):
-            _check_range(name, getattr(self, name), low, high, low_open=name != 'eta')
+        for name in ('k_p', 'eta', 'r_0', 'a', 'b', 'k_nu', 'v_max', 'virtual_mass'):
+            _check_range(name, getattr(self, name), *_bounds(name))
 
 
 def ellipsoidal_distance(x, singular, a: float, b: float) -> np.ndarray:

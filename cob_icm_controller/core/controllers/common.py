@@ -10,6 +10,7 @@ from ..base import BaseModel, ConfigError, WheelCommand, WheelState, _check_rang
 from ..icm import twist_norm
 from ..potential import PotentialGains
 from .gains import SphereGains
+from ..parameters import bounds as _bounds, default as _default
 
 
 @dataclass(frozen=True)
@@ -18,13 +19,13 @@ class ControllerConfig:
 
     gains: PotentialGains = field(default_factory=PotentialGains)
     sphere: SphereGains = field(default_factory=SphereGains)
-    rho_gain: float = 8.0            # 1/s, proportional gain of the rho loop
-    rho_accel_max: float = 1.0       # m/s^2, |d rho / dt| limit
+    rho_gain: float = _default('rho_gain')              # 1/s, proportional gain of rho
+    rho_accel_max: float = _default('rho_accel_max')    # m/s^2, |d rho / dt| limit
 
     def __post_init__(self) -> None:
         """Validate the rho loop's values."""
-        _check_range('rho_gain', self.rho_gain, 0.0, 1e3, low_open=True)
-        _check_range('rho_accel_max', self.rho_accel_max, 0.0, 1e3, low_open=True)
+        _check_range('rho_gain', self.rho_gain, *_bounds('rho_gain'))
+        _check_range('rho_accel_max', self.rho_accel_max, *_bounds('rho_accel_max'))
 
 
 def limit_targets(model: BaseModel, targets) -> np.ndarray:
