@@ -183,6 +183,153 @@ def command_line_parameters(argv: Sequence[str]) -> dict:
         rclpy.try_shutdown(context=context)
 
 
+HELP_FLAGS = ('-h', '--help')
+
+
+def _own_arguments(argv: Sequence[str]) -> list[str]:
+    """Return the arguments outside ``--ros-args ... [--]`` (the program name left out)."""
+    own, in_ros = [], False
+    for k, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif in_ros and arg == '--':
+            in_ros = False
+        elif not in_ros and not (k == 0 and not arg.startswith('-')):
+            own.append(arg)
+    return own
+
+
+def check_arguments(prog: str, argv: Sequence[str]) -> int | None:
+    """Answer ``-h``/``--help`` (usage on stdout, 0) and refuse arguments of our own (2).
+
+    A node executable takes no arguments besides rcl's (after ``--ros-args``): ``--help``
+    prints what the node does, its topics and parameters without starting ROS; anything
+    else outside ``--ros-args`` gets one line.  Returns the exit status, or None to go on.
+    """
+    own = _own_arguments(argv)
+    if any(arg in HELP_FLAGS for arg in own):
+        from .usage import help_text
+        sys.stdout.write(help_text(prog))
+        sys.stdout.flush()
+        return 0
+    if own:
+        print(f'{prog}: error: unknown argument {own[0]!r}; ROS arguments go after --ros-args '
+              f'(see {prog} --help)', file=sys.stderr)
+        return 2
+    return None
+
+
+def ros_argument_error(exc: BaseException) -> str:
+    """Return rcl's refusal of a command line as one plain sentence."""
+    names = re.findall(r"'([^']*)'", str(exc)) if type(exc).__name__ == 'UnknownROSArgsError' \
+        else []
+    if names:
+        return (f'unknown ROS argument{"s" if len(names) > 1 else ""} '
+                f'{" ".join(names)} after --ros-args')
+    text = one_line(exc)
+    text = re.sub(r'^failed to initialize rcl: ', '', text)
+    text = re.sub(r',? at /\S+:\d+', '', text)
+    return f'bad ROS arguments: {text.rstrip(".,")}'
+
+
+def init_quietly(argv: Sequence[str], context: Context) -> None:
+    """``rclpy.init`` with no rclpy signal handlers; rcl's own error log of a bad argument
+    is held back (the caller reports the exception as one line)."""
+    from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
+    try:
+        previous = get_logger_level('rcl')
+        set_logger_level('rcl', LoggingSeverity.FATAL)
+    except Exception:             # noqa: BLE001 - logging not ready: leave it as it is
+        previous = None
+    try:
+        rclpy.init(args=list(argv), context=context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+    finally:
+        # --log-level naming rcl (or every logger) has set what the user asked for
+        if previous is not None and '--log-level' not in argv:
+            set_logger_level('rcl', previous)
+
+
+def _given_names(argv: Sequence[str], node: Node) -> set[str]:
+    """Return the parameter names this command line gives ``node`` by name: ``-p`` rules
+    and the entries of parameter-file sections naming the node (not ``/**``)."""
+    names, in_ros, files = set(), False, []
+    for k, arg in enumerate(argv):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg in ('-p', '--param') and k + 1 < len(argv):
+            name = argv[k + 1].partition(':=')[0]
+            scope, _, bare = name.rpartition(':')
+            if not scope or scope.rstrip('/').split('/')[-1] == node.get_name():
+                names.add(bare)
+        elif in_ros and arg == '--params-file' and k + 1 < len(argv):
+            files.append(argv[k + 1])
+    for path in files:
+        try:
+            import yaml
+            with open(path, encoding='utf-8') as f:
+                data = yaml.safe_load(f)
+        except Exception:         # noqa: BLE001 - rcl has read (or refused) the file
+            continue
+        for section, block in (data.items() if isinstance(data, dict) else ()):
+            if (isinstance(section, str) and section.rstrip('/').split('/')[-1]
+                    == node.get_name() and isinstance(block, dict)):
+                params = block.get('ros__parameters')
+                if isinstance(params, dict):
+                    names.update(_flat_names(params))
+    return names
+
+
+def _flat_names(params: dict, prefix: str = '') -> list[str]:
+    """Return the dotted names of a parameter file's nested ``ros__parameters``."""
+    out = []
+    for key, value in params.items():
+        if isinstance(value, dict):
+            out += _flat_names(value, f'{prefix}{key}.')
+        else:
+            out.append(f'{prefix}{key}')
+    return out
+
+
+def undeclared_overrides(node: Node, argv: Sequence[str] = ()) -> list[tuple[str, str | None]]:
+    """Return (name, nearest declared name or None) for each value given for ``node`` that it
+    does not declare.
+
+    A ``/**`` entry of a parameter file is for every node: one that another node of the
+    package declares (the base geometry, for a scenario_player started with the shared
+    file) is not reported; one given to this node by name (``-p``, its own section) is.
+    """
+    import difflib
+    from ..core.parameters import NODES
+    overrides = getattr(node, '_parameter_overrides', None) or {}
+    declared = list(getattr(node, '_parameters', {}) or {})
+    package = {p.name for params in NODES.values() for p in params}
+    given = None
+    out = []
+    for name in overrides:
+        if name in declared or name.startswith('qos_overrides.'):
+            continue
+        if name in package:
+            given = _given_names(argv, node) if given is None else given
+            if name not in given:
+                continue
+        near = difflib.get_close_matches(name, declared, n=1, cutoff=0.6)
+        out.append((name, near[0] if near else None))
+    return out
+
+
+def warn_undeclared(node: Node, argv: Sequence[str] = ()) -> int:
+    """Log one warning per parameter given for ``node`` that it does not declare."""
+    found = undeclared_overrides(node, argv)
+    for name, near in found:
+        hint = f"; did you mean '{near}'?" if near else ''
+        node.get_logger().warning(f"parameter '{name}' is not a parameter of "
+                                  f'{node.get_name()}, ignored{hint}')
+    return len(found)
+
+
 class RunContext(Context):
     """The Context :func:`run_main` makes: it remembers the command line's ``-p`` values.
 
@@ -248,8 +395,17 @@ def run_main(prog: str, args: Sequence[str] | None,
     stop.  A :class:`StartupError` while building the nodes is printed as one line on
     stderr and ends the process with status 1, never a traceback.  ``poll()`` (keyboard
     input, say) is called between executor passes.
+
+    Before anything starts, ``-h``/``--help`` prints the usage and returns 0, and rcl's
+    refusal of a bad ``--ros-args`` is one line and status 2 (:func:`check_arguments`,
+    :func:`ros_argument_error`); each node made gets a warning for every parameter given
+    for it that it does not declare, naming the nearest declared one
+    (:func:`warn_undeclared`).
     """
     argv = list(sys.argv if args is None else args)
+    answered = check_arguments(prog, argv)
+    if answered is not None:
+        return answered
     try:
         kind = executor_kind()
     except ValueError as exc:
@@ -261,10 +417,10 @@ def run_main(prog: str, args: Sequence[str] | None,
             return 2
     context = RunContext()
     try:
-        rclpy.init(args=argv, context=context,
-                   signal_handler_options=SignalHandlerOptions.NO)
+        init_quietly(argv, context)
     except Exception as exc:      # noqa: BLE001 - rcl's argument errors: one line
-        print(f'{prog}: error: {one_line(exc)}', file=sys.stderr)
+        print(f'{prog}: error: {ros_argument_error(exc)} (see {prog} --help)',
+              file=sys.stderr)
         return 2
     context.command_line_parameters = command_line_parameters(argv)
     nodes: list[Node] = []
@@ -276,6 +432,7 @@ def run_main(prog: str, args: Sequence[str] | None,
         try:
             for node in make_nodes(context):
                 nodes.append(node)
+                warn_undeclared(node, argv)
         except StartupError as exc:
             print(f'{prog}: error: {exc}', file=sys.stderr)
             return 1

@@ -32,7 +32,7 @@ from rclpy.node import Node
 
 from . import convert
 from .params import TELEOP_KEYBOARD, declare
-from .runtime import QOS, parameter_list, run_main
+from .runtime import QOS, check_arguments, parameter_list, run_main
 
 NODE_NAME = 'teleop_keyboard'
 TOPIC = 'cmd_vel/joy'
@@ -139,6 +139,9 @@ class KeyboardTeleopNode(Node):
 
 def main(args=None) -> int:
     """Run teleop_keyboard in the terminal on stdin."""
+    answered = check_arguments(NODE_NAME, list(sys.argv if args is None else args))
+    if answered is not None:
+        return answered
     if not sys.stdin.isatty():
         print(f'{NODE_NAME}: error: stdin is not a terminal; run it in a terminal of its own '
               '(for scripted driving publish geometry_msgs/Twist on cmd_vel/joy instead)',
