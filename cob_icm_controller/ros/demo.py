@@ -20,7 +20,11 @@ with the metrics, the run's own resident-memory growth (``rss_growth_mib``: VmRS
 of the run, before the metrics are computed, minus VmRSS after the warm-up, the first
 :data:`WARMUP_FRACTION` of the scenario and at most :data:`WARMUP_MAX_S`) and whether every
 message published on a recorded topic was recorded (``messages_published``,
-``messages_recorded``, ``count_mismatch_topics``).
+``messages_recorded``, ``count_mismatch_topics``).  Once the scenario has ended the other
+nodes stop and the recorder is drained of every message already sent to it before the bag
+is closed; a run that still recorded fewer messages than were published, or ran fewer
+control cycles than planned (``cycles_planned``; real time on a busy machine), lists each
+shortfall in one sentence (``shortfalls``).
 """
 
 from __future__ import annotations
@@ -305,6 +309,14 @@ class DemoResult:
     messages: int
     published: dict = field(default_factory=dict)
     recorded: dict = field(default_factory=dict)
+    #: one sentence per way the run fell short of its plan (messages the recorder never
+    #: got, control cycles that did not run); empty for a complete run
+    shortfalls: list = field(default_factory=list)
+
+    @property
+    def lost(self) -> int:
+        """Return how many published messages on the recorded topics the recorder never got."""
+        return sum(max(0, n - self.recorded.get(t, 0)) for t, n in self.published.items())
 
 
 #: the resident-memory baseline is taken after this fraction of the scenario ...
@@ -589,6 +601,11 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         wall = time.perf_counter() - wall0
         rss.sample(scene.duration, force=True)      # the end of the run, before the metrics
         finish()
+        # nothing publishes any more; the recorder takes every message already sent to it
+        if not fast:
+            for node in (ctrl, fake, player):
+                main_ex.remove_node(node)
+        drain_recorder(record_ex if fast else main_ex, recorder, published)
         data = recorder.data
         if data.first_command_log_ns is None:
             raise DemoError('the scenario player\'s commands were not recorded')
@@ -605,10 +622,15 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         recorded = dict(data.counts)
         published = dict(published)
         messages = sum(recorded.values())
+        planned = int(round(scene.duration * ctrl.settings.rate_hz))
         metrics.update({
             'messages_published': sum(published.values()), 'messages_recorded': messages,
             'count_mismatch_topics': sorted(t for t in recorded
-                                            if recorded[t] != published.get(t))})
+                                            if recorded[t] != published.get(t)),
+            'cycles_planned': planned})
+        shortfalls = describe_shortfalls(published, recorded, metrics['cycles'], planned,
+                                         period_ns)
+        metrics['shortfalls'] = shortfalls
         bag_path = None
         if bag is not None:
             bag.close()
@@ -623,7 +645,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                steer_rate_cmd=run.steer_rate_cmd, actual=actual,
                                title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
             (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
-        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded)
+        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded,
+                          shortfalls)
     except LockstepTimeout as exc:
         raise DemoError(f'a node stopped reacting: {exc}'
                         f'{_stall_state(ctrl, player, fake)}') from None
@@ -637,6 +660,41 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         rclpy.try_shutdown(context=context)
         if recorder is not None:
             recorder.data.close()
+
+
+def drain_recorder(executor, recorder: RecorderNode, published: dict,
+                   limit_s: float = 2.0) -> None:
+    """Spin the recorder's executor until it has every message published on its topics.
+
+    Called once the other nodes are off the executor (nothing new is published): a message
+    the middleware has delivered but the recorder has not taken yet would otherwise be lost
+    when the bag closes.  Bounded by ``limit_s`` of wall time (a message the middleware
+    dropped never comes; :func:`describe_shortfalls` reports it).
+    """
+    counts = recorder.data.counts
+    deadline = time.monotonic() + limit_s
+    while time.monotonic() < deadline:
+        if all(counts.get(t, 0) >= n for t, n in published.items()):
+            break
+        executor.spin_once(timeout_sec=0.05)
+
+
+def describe_shortfalls(published: dict, recorded: dict, cycles: int, planned: int,
+                        period_ns: int) -> list[str]:
+    """Return one sentence per shortfall of a run: messages not recorded, cycles not run."""
+    out = []
+    short = {t: (recorded.get(t, 0), n) for t, n in published.items()
+             if recorded.get(t, 0) < n}
+    if short:
+        got = sum(r for r, _ in short.values())
+        sent = sum(n for _, n in short.values())
+        out.append(f'recorded {got} of {sent} messages published on '
+                   f'{", ".join(sorted(short))}: {sent - got} lost')
+    if cycles < planned:
+        out.append(f'ran {cycles} of {planned} planned control cycles '
+                   f'({cycles * period_ns * 1e-9:.4g} of {planned * period_ns * 1e-9:.4g} s '
+                   'of scenario; the machine was too busy for real time)')
+    return out
 
 
 def _clean(value):

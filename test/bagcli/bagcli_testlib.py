@@ -27,8 +27,8 @@ def spin_until(executor: Any, condition: Callable[[], bool], timeout: float = 5.
 
 def run_commands(args: Sequence[str], env: dict[str, str] | None = None,
                  timeout: float = 30.0) -> subprocess.CompletedProcess:
-    """Run ``python -m cob_icm_controller.bag.commands ARGS`` and capture its output."""
-    return subprocess.run([sys.executable, '-m', 'cob_icm_controller.bag.commands', *args],
+    """Run ``python -m cob_icm_controller.cli ARGS`` and capture its output."""
+    return subprocess.run([sys.executable, '-m', 'cob_icm_controller.cli', *args],
                           capture_output=True, text=True, timeout=timeout, env=env,
                           cwd=str(REPO_ROOT))
 

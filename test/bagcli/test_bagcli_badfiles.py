@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from bagcli_testlib import child_env, run_commands, write_sim_run
-from cob_icm_controller.bag.commands import main
+from cob_icm_controller.cli import main
 
 
 @pytest.fixture(scope='module')

@@ -9,7 +9,7 @@ import pytest
 from bagcli_testlib import closed_loop_bag, twist
 from cob_icm_controller.bag import BagError, BagWriter
 from cob_icm_controller.bag.check import check_run
-from cob_icm_controller.bag.commands import main
+from cob_icm_controller.cli import main
 
 
 @pytest.fixture(scope='module')

@@ -10,7 +10,8 @@ import pytest
 
 from bagcli_testlib import twist, write_sim_run
 from cob_icm_controller.bag import BagWriter
-from cob_icm_controller.bag.commands import format_info, main
+from cob_icm_controller.cli import main
+from cob_icm_controller.cli.bag import format_info
 from cob_icm_controller.bag.reader import info
 
 

@@ -13,7 +13,7 @@ import pytest
 
 from bagcli_testlib import REPO_ROOT, spin_until, twist
 from cob_icm_controller.bag import BagError, BagReader
-from cob_icm_controller.bag.commands import main
+from cob_icm_controller.cli import main
 from cob_icm_controller.bag.recorder import Recorder
 
 

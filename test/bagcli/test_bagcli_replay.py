@@ -129,7 +129,7 @@ def test_unknown_type_is_one_line(context, tmp_path):
         writer.finish()
     with pytest.raises(BagError, match="unknown message type 'no_such_pkg/msg/Thing'"):
         Player(context, path)
-    from cob_icm_controller.bag.commands import main
+    from cob_icm_controller.cli import main
     assert main(['info', str(path)]) == 0
     assert main(['replay', str(path), '--delay', '0']) == 1
 

@@ -1,11 +1,11 @@
 """``cob-icm record | replay | plot | info``: the bag subcommands.
 
-:func:`add_parsers` adds the four subcommands to ``cob-icm``'s subparsers; each sets
+:func:`register` adds the four subcommands to ``cob-icm``'s subparsers; each sets
 ``func(args) -> int`` and reports every user error (unreadable or non-MCAP files, unknown
-types, missing topics, unwritable output) as one :class:`cob_icm_controller.cli.CliError`
-line.  Input bags are only ever read.
-
-``python -m cob_icm_controller.bag.commands SUBCOMMAND ...`` runs them on their own.
+types, missing topics, unwritable output) as one :class:`~.common.CliError` line.  Input
+bags are only ever read.  ROS arguments are only what follows ``--ros-args``: rcl never
+sees the subcommand's own arguments (a ``--remap SRC:=DST`` is the player's, not an rcl
+remap rule).
 """
 
 from __future__ import annotations
@@ -19,24 +19,23 @@ import time
 from pathlib import Path
 from typing import Any, Callable
 
-from ..cli import _non_negative, _positive
+from .common import CliError, non_negative, positive, print_json
 
-__all__ = ['add_parsers', 'cmd_info', 'cmd_plot', 'cmd_record', 'cmd_replay', 'format_info',
-           'main']
+__all__ = ['cmd_info', 'cmd_plot', 'cmd_record', 'cmd_replay', 'format_info', 'register']
+
+ORDER = 30
 
 
 def _cli_error(message: str) -> Exception:
-    """Return a CliError (imported late: cli imports this module)."""
-    from ..cli import CliError
+    """Return a CliError of ``message`` squeezed onto one line."""
     return CliError(' '.join(str(message).split()))
 
 
 def _user_errors(func: Callable[[Any], int]) -> Callable[[Any], int]:
     """Turn the package's one-line errors into CliError."""
     def run(args: Any) -> int:
-        from ..cli import CliError
+        from ..bag.schema import BagError
         from ..core.base import ConfigError
-        from .schema import BagError
         try:
             return func(args)
         except (CliError, BrokenPipeError):   # a closed pipe ends quietly, as in cob-icm
@@ -53,8 +52,8 @@ def _user_errors(func: Callable[[Any], int]) -> Callable[[Any], int]:
 
 def _remap(text: str) -> tuple[str, str]:
     """Return (SRC, DST) of SRC:=DST for argparse."""
-    from .player import parse_remap
-    from .schema import BagError
+    from ..bag.player import parse_remap
+    from ..bag.schema import BagError
     try:
         return parse_remap(text)
     except BagError as err:
@@ -126,7 +125,7 @@ def _shutdown(context: Any, executor: Any) -> None:
 @_user_errors
 def cmd_record(args: Any) -> int:
     """Record live topics into a new bag until Ctrl-C, SIGTERM or --duration."""
-    from .recorder import Recorder
+    from ..bag.recorder import Recorder
     if not args.topics and not args.all:
         raise _cli_error('name the topics to record, or give --all')
     if args.topics and args.all:
@@ -215,8 +214,8 @@ def cmd_replay(args: Any) -> int:
     """Republish a bag with its recorded timing, or --check it against the controller core."""
     if args.check:
         return _replay_check(args)
-    from .player import Player
-    from .reader import BagReader
+    from ..bag.player import Player
+    from ..bag.reader import BagReader
     BagReader(args.bag)         # a bad file fails before ROS starts
     stop = _StopSignals()
     executor = None
@@ -264,8 +263,7 @@ def cmd_replay(args: Any) -> int:
 
 def _replay_check(args: Any) -> int:
     """Run replay --check and print its report; exit 1 over the tolerance."""
-    from ..cli import print_json
-    from .check import check_run
+    from ..bag.check import check_run
     if args.remap or args.topics or args.loop or args.twist:
         raise _cli_error('--check takes no --remap, --topics, --twist or --loop')
     report = check_run(args.bag, config=args.config, controller=args.controller,
@@ -286,7 +284,7 @@ def _replay_check(args: Any) -> int:
 @_user_errors
 def cmd_plot(args: Any) -> int:
     """Write the paper's figures of a recorded run."""
-    from .runlog import plot_bag
+    from ..bag.runlog import plot_bag
     bag = Path(args.bag)
     out = Path(args.output)
     if out.exists() and not out.is_dir():
@@ -361,8 +359,7 @@ def format_info(data: dict[str, Any]) -> str:
 @_user_errors
 def cmd_info(args: Any) -> int:
     """Print a bag's files, size, duration, topics, types and counts."""
-    from ..cli import print_json
-    from .reader import info
+    from ..bag.reader import info
     data = info(args.bag)
     if args.json:
         print_json(data)
@@ -372,7 +369,7 @@ def cmd_info(args: Any) -> int:
 
 
 # -------------------------------------------------------------------------------- parsers
-def add_parsers(subparsers: Any) -> None:
+def register(subparsers: Any) -> None:
     """Add record, replay, plot and info to ``cob-icm``'s subparsers."""
     p = subparsers.add_parser('record', help='record live topics into a rosbag2 bag',
                               description='Record live topics into a new rosbag2 (MCAP) bag '
@@ -383,7 +380,7 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('-a', '--all', action='store_true', help='record every topic, also later ones')
     p.add_argument('--compression', default='none', choices=('none', 'zstd', 'lz4'),
                    help='MCAP chunk compression (default none)')
-    p.add_argument('--duration', type=_positive, metavar='S', help='stop after S seconds')
+    p.add_argument('--duration', type=positive, metavar='S', help='stop after S seconds')
     p.add_argument('--use-sim-time', action='store_true',
                    help='log times from /clock (simulated time)')
     p.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args', default=None,
@@ -396,7 +393,7 @@ def add_parsers(subparsers: Any) -> None:
                               'published as Twist. With --check: recompute the recorded '
                               "run's wheel_commands with the controller core and the plant.")
     p.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')
-    p.add_argument('--rate', type=_positive, default=1.0, help='playback speed (default 1)')
+    p.add_argument('--rate', type=positive, default=1.0, help='playback speed (default 1)')
     p.add_argument('--loop', action='store_true', help='start over at the end, until Ctrl-C')
     p.add_argument('--remap', type=_remap, action='append', metavar='SRC:=DST',
                    help='publish recorded topic SRC under DST (repeatable)')
@@ -404,16 +401,16 @@ def add_parsers(subparsers: Any) -> None:
                    help='play only these recorded topics (default: all but /clock)')
     p.add_argument('--twist', action='append', metavar='DST',
                    help='also publish TwistStamped as Twist on DST (besides cmd_vel*)')
-    p.add_argument('--delay', type=_non_negative, default=0.5, metavar='S',
+    p.add_argument('--delay', type=non_negative, default=0.5, metavar='S',
                    help='wait S seconds before the first message, for subscribers to '
                    'connect (default 0.5)')
-    p.add_argument('--wait-for-subscribers', type=_non_negative, default=0.0, metavar='S',
+    p.add_argument('--wait-for-subscribers', type=non_negative, default=0.0, metavar='S',
                    help='before playing, wait up to S seconds until every topic has a '
                    'subscriber (default 0: do not wait)')
     p.add_argument('--check', action='store_true',
                    help="don't publish: feed the recorded commands through the controller "
                    'core and plant and compare the wheel_commands')
-    p.add_argument('--tolerance', type=_non_negative, default=1e-6,
+    p.add_argument('--tolerance', type=non_negative, default=1e-6,
                    help='--check: largest accepted difference (default 1e-6)')
     p.add_argument('--config', default=None,
                    help='--check: parameter file or layout name (default: config/cob3.yaml)')
@@ -442,14 +439,3 @@ def add_parsers(subparsers: Any) -> None:
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=cmd_info)
 
-
-def main(argv: list[str] | None = None) -> int:
-    """Run ``cob-icm`` (these subcommands among the others); return the exit status."""
-    from ..cli import main as cli_main
-    return cli_main(argv)
-
-
-main_for_tests = main
-
-if __name__ == '__main__':
-    sys.exit(main())

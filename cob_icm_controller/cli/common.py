@@ -1,0 +1,127 @@
+"""What every ``cob-icm`` subcommand module shares: the error type, argument types, output.
+
+Nothing here imports another module of this package: each subcommand module imports this
+one and the layers below (core, ros, bag), never another subcommand module.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+
+
+class CliError(Exception):
+    """A user-facing failure: printed as one line, exit status 1."""
+
+
+def float_arg(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not a number: {text!r}') from None
+
+
+def positive(text: str) -> float:
+    """Return a positive finite float (argparse type)."""
+    value = float_arg(text)
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f'must be a positive number, got {text!r}')
+    return value
+
+
+def non_negative(text: str) -> float:
+    """Return a finite float >= 0 (argparse type)."""
+    value = float_arg(text)
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f'must be a number >= 0, got {text!r}')
+    return value
+
+
+#: the longest run a command accepts (s): 11.6 days of simulated time
+MAX_DURATION = 1e6
+
+
+def duration(text: str) -> float:
+    value = positive(text)
+    if value > MAX_DURATION:
+        raise argparse.ArgumentTypeError(f'at most {MAX_DURATION:g} s, got {text!r}')
+    return value
+
+
+def natural(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'must be >= 0, got {text!r}')
+    return value
+
+
+def count(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f'must be >= 1, got {text!r}')
+    return value
+
+
+def _json_default(value):
+    if hasattr(value, 'item'):
+        return value.item()
+    raise TypeError(f'not JSON serialisable: {value!r}')
+
+
+def print_json(obj) -> None:
+    """Print one JSON document on stdout (NaN and inf become null)."""
+    def clean(v):
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
+        if isinstance(v, dict):
+            return {k: clean(x) for k, x in v.items()}
+        if isinstance(v, (list, tuple)):
+            return [clean(x) for x in v]
+        return v
+    print(json.dumps(clean(obj), default=_json_default), flush=True)
+
+
+METRIC_ORDER = ('controller', 'scenario', 'seed', 'sim_time', 'wall_time', 'cycles',
+                'max_steer_rate', 'p99_steer_rate', 'steer_rate_limit', 'steer_rate_violations',
+                'drive_rate_violations', 'min_icm_wheel_distance', 'max_slip', 'rms_slip',
+                'mean_settle_time', 'unsettled_targets', 'rms_twist_error')
+
+
+def format_metrics(metrics: dict) -> str:
+    """Return the metrics as aligned 'name  value' lines."""
+    lines = []
+    keys = [k for k in METRIC_ORDER if k in metrics] + \
+        [k for k in metrics if k not in METRIC_ORDER]
+    for key in keys:
+        value = metrics[key]
+        text = f'{value:.4g}' if isinstance(value, float) else str(value)
+        lines.append(f'  {key:<24} {text}')
+    return '\n'.join(lines)
+
+
+def csv_list(choices):
+    def parse(text: str):
+        items = [t for t in text.split(',') if t]
+        bad = [t for t in items if choices is not None and t not in choices]
+        if bad or not items:
+            raise argparse.ArgumentTypeError(
+                f'unknown {", ".join(bad) or "(empty)"}; choose from {", ".join(choices)}')
+        return items
+    return parse
+
+
+
+class Parser(argparse.ArgumentParser):
+    """An ArgumentParser whose errors are one line and exit status 2."""
+
+    def error(self, message: str) -> None:  # noqa: D102 - argparse's hook
+        self.exit(2, f'{self.prog}: error: {message}\n')
