@@ -474,11 +474,12 @@ class IcmControllerNode(Node):
             source.unchecked = False
             if limited[0] < target[0]:
                 source.limited += 1
-                if self._throttle('twist limited'):
+                if source.limited == 1:     # a steady condition: said once, then counted
                     self.get_logger().warning(
                         f'{source.topic}: Twist beyond the base\'s limits '
                         f'(rho {target[0]:.3g} m/s), scaled down along its direction to rho '
-                        f'{limited[0]:.3g} m/s ({source.limited} so far)')
+                        f'{limited[0]:.3g} m/s; further ones are counted in diagnostics '
+                        '(limited_twists)')
         self._publish_command(cmd, now_ns)
         sec, nanosec = divmod(now_ns, 1_000_000_000)
         if self.icm_state_pub.get_subscription_count():

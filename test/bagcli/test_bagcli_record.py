@@ -169,7 +169,7 @@ def _namespace(tmp_path: Path) -> str:
 def _start_recorder(env: dict, bag: Path, ns: str) -> subprocess.Popen:
     """Start ``record -o BAG cmd_vel`` in its own process, in namespace ``ns``."""
     return subprocess.Popen(
-        [sys.executable, '-m', 'cob_icm_controller.bag.commands', 'record', '-o', str(bag),
+        [sys.executable, '-m', 'cob_icm_controller.cli', 'record', '-o', str(bag),
          'cmd_vel', '--ros-args', '-r', f'__ns:={ns}'],
         env=env, cwd=str(REPO_ROOT), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
         text=True)

@@ -161,7 +161,7 @@ def test_replay_command_in_its_own_process(loopback_context, isolated_env, tmp_p
     topic = f'/bagcli_{id(tmp_path)}/joy'
     node.create_subscription(Twist, topic, received.append, 10)
     child = subprocess.Popen(
-        [sys.executable, '-m', 'cob_icm_controller.bag.commands', 'replay', str(bag),
+        [sys.executable, '-m', 'cob_icm_controller.cli', 'replay', str(bag),
          '--rate', '4', '--delay', '0', '--wait-for-subscribers', '20',
          '--topics', '/teleop/cmd', '--twist', topic,
          '--remap', f'/teleop/cmd:={topic}'],

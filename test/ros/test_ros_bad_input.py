@@ -152,7 +152,26 @@ def test_finite_but_too_large_twists_are_scaled_down_along_their_own_direction(
     assert int(values['limited_twists']) == 30               # each Twist tracked, counted
     assert_within_limits(r.tap)
     logged = capfd.readouterr().err.count("cmd_vel: Twist beyond the base's limits")
-    assert 1 <= logged <= 1 + math.ceil(wall)
+    assert logged == 1                          # said once; the rest counted (limited_twists)
+
+
+def test_a_steady_stream_of_twists_beyond_the_limits_is_logged_once_then_counted(rig, capfd):
+    # more than two seconds of wall time: a message throttled to one a second would be
+    # logged at least twice
+    r = rig(WATCH)
+
+    def each(t_ns):
+        if t_ns % MS50 == 0:
+            r.tap.twist('cmd_vel', 3.0, 4.0, 0.0)
+    wall_end = time.monotonic() + 2.2
+    runs = 0
+    while time.monotonic() < wall_end or runs < 2:
+        r.run_for(0.5, each_step=each)
+        runs += 1
+    r.flush()
+    _, _, values = diag(r.tap.got['diagnostics'][-1])
+    assert int(values['limited_twists']) >= 10 * runs - 1
+    assert capfd.readouterr().err.count("cmd_vel: Twist beyond the base's limits") == 1
 
 
 def test_zero_and_subnormal_twists_stop_the_base_keeping_its_steering(rig):
