@@ -61,14 +61,16 @@ def test_real_time_demo_takes_the_scenario_s_time(tmp_path):
     assert m['steer_rate_violations'] == 0
 
 
-def test_cli_demo_prints_a_summary_and_the_json_object_last(tmp_path, capsys):
+def test_cli_demo_json_prints_only_the_json_object_on_stdout(tmp_path, capsys):
     status = cli.main(['demo', '--fast', '--json', '--duration', '2', '--scenario', 'fig8',
                        '--out', str(tmp_path)])
-    out = capsys.readouterr().out.strip().splitlines()
+    captured = capsys.readouterr()
     assert status == 0
-    assert any('steer_rate_violations' in line for line in out[:-1])
-    data = json.loads(out[-1])
+    data = json.loads(captured.out)                 # the whole of stdout is one object
+    assert any('steer_rate_violations' in line for line in captured.err.splitlines())
     assert data['cycles'] == 40 and data['steer_rate_violations'] == 0
+    assert data['cycles_planned'] == 40 and data['shortfalls'] == []
+    assert data['messages_published'] == data['messages_recorded']
     assert data['scenario'] == 'fig8' and data['controller'] == 'paper'
     bag = Path(data['bag'])
     assert (bag / 'metadata.yaml').is_file()

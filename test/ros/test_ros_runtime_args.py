@@ -14,7 +14,6 @@ import sys
 
 import pytest
 
-from cob_icm_controller.core.parameters import NODES
 from cob_icm_controller.ros.controller_node import IcmControllerNode
 from cob_icm_controller.ros.runtime import StartupError, run_main
 from cob_icm_controller.ros.scenario_player import ScenarioPlayerNode
@@ -22,6 +21,7 @@ from cob_icm_controller.ros.scenario_player import ScenarioPlayerNode
 REPO = Path(__file__).resolve().parents[2]
 CONFIG = REPO / 'config' / 'cob3.yaml'
 BIN = Path(sys.executable).parent
+PROGS = ('fake_base', 'icm_controller', 'scenario_player', 'teleop_joy', 'teleop_keyboard')
 
 
 def never(context):
@@ -29,10 +29,11 @@ def never(context):
     raise StartupError('a node was made')
 
 
-@pytest.mark.parametrize('prog', sorted(NODES))
+@pytest.mark.parametrize('prog', PROGS)
 @pytest.mark.parametrize('flag', ['-h', '--help'])
 def test_help_lists_what_the_node_does_its_topics_and_parameters_and_makes_no_node(
         prog, flag, capsys):
+    from cob_icm_controller.core.parameters import NODES
     status = run_main(prog, [prog, flag], never)
     out = capsys.readouterr()
     assert status == 0, out.err
@@ -56,7 +57,7 @@ def test_help_names_the_controller_topics():
         assert topic in text
 
 
-@pytest.mark.parametrize('prog', sorted(NODES))
+@pytest.mark.parametrize('prog', PROGS)
 def test_every_console_script_answers_help_without_starting(prog):
     # scenario_player without this drove the base with its scenario for 10 s
     script = BIN / prog
