@@ -1,10 +1,17 @@
-"""Read rosbag2 bags (storage 'mcap'): bag directories or bare .mcap files."""
+"""Read rosbag2 bags (storage 'mcap'): bag directories or bare .mcap files.
+
+A complete file is read with the ``mcap`` library (its summary, indexes and
+``iter_messages`` in log-time order, chunk CRCs validated).  A file without a usable
+summary (a recording that was killed, a file cut short) is read by :func:`_scan`, record
+by record up to the first damaged one: the ``mcap`` readers need the footer and summary of
+a finished file to seek, and stop at the first damaged record of an unfinished one.
+"""
 
 from __future__ import annotations
 
 import heapq
 import io
-import itertools
+import logging
 import os
 import re
 import struct
@@ -14,139 +21,63 @@ from pathlib import Path
 from typing import Any, Iterable, Iterator
 
 from mcap.data_stream import ReadDataStream
-from mcap.records import Channel, Chunk, ChunkIndex, Header, Metadata, MetadataIndex, Schema
-from mcap.records import Statistics
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
 
 from .schema import BagError, message_class
 
 __all__ = ['BagReader', 'TopicInfo', 'info']
 
+_log = logging.getLogger(__name__)
+
 _MAGIC = b'\x89MCAP0\r\n'
-_OP_HEADER = 0x01
-_OP_FOOTER = 0x02
-_OP_SCHEMA = 0x03
-_OP_CHANNEL = 0x04
-_OP_MESSAGE = 0x05
-_OP_CHUNK = 0x06
-_OP_CHUNK_INDEX = 0x08
-_OP_STATISTICS = 0x0B
-_OP_METADATA = 0x0C
-_OP_METADATA_INDEX = 0x0D
-_OP_DATA_END = 0x0F
-_FOOTER_RECORD = 9 + 20
-_MESSAGE_PREFIX = struct.Struct('<HIQQ')  # channel id, sequence, log time, publish time
-_MAX_CHUNK_BYTES = 1 << 30
+_FOOTER_RECORD = 1 + 8 + 20     # opcode, length, summary_start, summary_offset_start, crc
+_RECORD_HEAD = struct.Struct('<BQ')
+_MAX_CHUNK_BYTES = 1 << 30      # a chunk claiming more is damaged (rosbag2 writes < 1 MiB)
 
 
 class _Corrupt(Exception):
     """A record is cut short or malformed (internal)."""
 
 
-class _StrictBytes(io.BytesIO):
-    """BytesIO whose reads fail instead of coming back short."""
-
-    def read(self, size: int | None = -1) -> bytes:
-        """Read exactly size bytes or raise _Corrupt."""
-        data = super().read(size)
-        if size is not None and size >= 0 and len(data) != size:
-            raise _Corrupt('record ends early')
-        return data
-
-
 def _parse(cls: Any, body: bytes) -> Any:
     """Parse one record body with the mcap library's record class."""
     try:
-        return cls.read(ReadDataStream(_StrictBytes(body)))
-    except _Corrupt:
-        raise
+        if cls is Message:
+            return Message.read(ReadDataStream(io.BytesIO(body)), len(body))
+        record = cls.read(ReadDataStream(io.BytesIO(body)))
     except Exception as err:
         raise _Corrupt(f'malformed {cls.__name__} record ({type(err).__name__})') from None
+    return record
 
 
-def _parse_message(body: bytes) -> tuple[int, int, int, bytes]:
-    """Return (channel id, log time, publish time, data) of a Message record body."""
-    if len(body) < _MESSAGE_PREFIX.size:
-        raise _Corrupt('message record too short')
-    channel_id, _, log_time, publish_time = _MESSAGE_PREFIX.unpack_from(body)
-    return channel_id, log_time, publish_time, body[_MESSAGE_PREFIX.size:]
-
-
-def _iter_buffer_records(data: bytes) -> Iterator[tuple[int, bytes]]:
-    """Yield (opcode, body) of the records packed in a byte string."""
-    pos, end = 0, len(data)
-    while pos < end:
-        if pos + 9 > end:
-            raise _Corrupt('record header cut short')
-        opcode = data[pos]
-        (length,) = struct.unpack_from('<Q', data, pos + 1)
-        if length > end - pos - 9:
-            raise _Corrupt('record longer than its container')
-        yield opcode, data[pos + 9:pos + 9 + length]
-        pos += 9 + length
-
-
-def _bounded(read: Any, limit: int) -> bytes:
-    """Call read(n) until it returns nothing or limit bytes were collected."""
-    parts: list[bytes] = []
-    total = 0
-    while total < limit:
-        piece = read(limit - total)
-        if not piece:
-            break
-        parts.append(piece)
-        total += len(piece)
-    return b''.join(parts)
-
-
-def _decompress(chunk: Any) -> bytes:
-    """Return a chunk's records, decompressed (never past the size it claims) and checked."""
-    size = chunk.uncompressed_size
-    if size > _MAX_CHUNK_BYTES:
-        raise _Corrupt(f'chunk claims {size} bytes uncompressed')
-    compression = chunk.compression
+def _chunk_records(chunk: Chunk) -> list[Any]:
+    """Return a chunk's records, decompressed and CRC-checked by the mcap library."""
+    if chunk.uncompressed_size > _MAX_CHUNK_BYTES:
+        raise _Corrupt(f'chunk claims {chunk.uncompressed_size} bytes uncompressed')
     try:
-        if compression == '':
-            data = chunk.data
-        elif compression == 'zstd':
-            import zstandard
-            reader = zstandard.ZstdDecompressor().stream_reader(chunk.data)
-            data = _bounded(reader.read, size + 1)
-        elif compression == 'lz4':
-            import lz4.frame
-            data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
-        else:
-            raise BagError(f"unsupported chunk compression '{compression}'")
-    except (BagError, _Corrupt):
-        raise
+        records = breakup_chunk(chunk, validate_crc=True)
     except Exception as err:
-        raise _Corrupt(f'{compression} chunk does not decompress ({type(err).__name__})') from None
-    if len(data) != size:
-        raise _Corrupt('chunk size does not match its header')
-    if chunk.uncompressed_crc and zlib.crc32(data) != chunk.uncompressed_crc:
-        raise _Corrupt('chunk CRC mismatch')
-    return bytes(data)
+        reason = ' '.join(str(err).split()) or type(err).__name__
+        raise _Corrupt(f'{chunk.compression or "uncompressed"} chunk unreadable ({reason})'
+                       ) from None
+    return records
 
 
 @dataclass
 class _Channel:
-    """A channel with its schema's name and encoding."""
+    """A channel with its schema's name, encoding and text."""
 
     id: int
     topic: str
     message_encoding: str
     type_name: str
     schema_encoding: str
+    schema_text: bytes
     metadata: dict[str, str]
-
-
-@dataclass
-class _ChunkRef:
-    """Where a chunk is and which messages it holds."""
-
-    offset: int
-    start: int
-    end: int
-    channels: frozenset[int] | None  # None: not known, load to find out
 
 
 @dataclass
@@ -159,8 +90,6 @@ class _McapFile:
     library: str = ''
     schemas: dict[int, Any] = field(default_factory=dict)
     channels: dict[int, _Channel] = field(default_factory=dict)
-    chunks: list[_ChunkRef] = field(default_factory=list)
-    loose: list[tuple[int, int, int, bytes]] = field(default_factory=list)
     counts: dict[int, int] = field(default_factory=dict)
     start: int | None = None
     end: int | None = None
@@ -168,20 +97,27 @@ class _McapFile:
     rosbag2_metadata: dict[str, str] | None = None
     recovered: bool = False
     problem: str = ''
+    # recovered files only: (first log time, offset) of each intact chunk, loose messages
+    chunks: list[tuple[int, int]] = field(default_factory=list)
+    loose: list[tuple[int, int, int, bytes]] = field(default_factory=list)
+
+    def add_schema(self, schema: Any) -> None:
+        """Register a Schema record (the first of an id counts)."""
+        self.schemas.setdefault(schema.id, schema)
 
     def add_channel(self, channel: Any) -> None:
         """Register a Channel record (its schema must be known)."""
         if channel.id in self.channels:
             return
         if channel.schema_id == 0:
-            type_name, encoding = '', ''
+            type_name, encoding, text = '', '', b''
         else:
             schema = self.schemas.get(channel.schema_id)
             if schema is None:
                 raise _Corrupt(f'channel {channel.topic} refers to a missing schema')
-            type_name, encoding = schema.name, schema.encoding
+            type_name, encoding, text = schema.name, schema.encoding, bytes(schema.data)
         self.channels[channel.id] = _Channel(
-            channel.id, channel.topic, channel.message_encoding, type_name, encoding,
+            channel.id, channel.topic, channel.message_encoding, type_name, encoding, text,
             dict(channel.metadata))
 
     def note_time(self, log_time: int) -> None:
@@ -201,112 +137,88 @@ def _read_at(handle: Any, offset: int, size: int) -> bytes:
 
 def _record_at(handle: Any, offset: int, file_size: int) -> tuple[int, bytes]:
     """Return (opcode, body) of the record at offset."""
-    if offset < 8 or offset + 9 > file_size:
+    if offset < 8 or offset + _RECORD_HEAD.size > file_size:
         raise _Corrupt('record offset outside the file')
-    head = _read_at(handle, offset, 9)
-    opcode = head[0]
-    (length,) = struct.unpack_from('<Q', head, 1)
-    if length > file_size - offset - 9:
+    opcode, length = _RECORD_HEAD.unpack(_read_at(handle, offset, _RECORD_HEAD.size))
+    if length > file_size - offset - _RECORD_HEAD.size:
         raise _Corrupt('record runs past the end of the file')
-    return opcode, _read_at(handle, offset + 9, length)
+    return opcode, _read_at(handle, offset + _RECORD_HEAD.size, length)
 
 
-def _chunk_contents(
-        mfile: _McapFile, body: bytes) -> tuple[str, list[tuple[int, int, int, bytes]]]:
-    """Register a chunk's schemas and channels; return its compression and sorted messages."""
-    chunk = _parse(Chunk, body)
-    data = _decompress(chunk)
-    messages: list[tuple[int, int, int, bytes]] = []
-    for opcode, inner in _iter_buffer_records(data):
-        if opcode == _OP_MESSAGE:
-            channel_id, log_time, publish_time, payload = _parse_message(inner)
-            messages.append((log_time, publish_time, channel_id, payload))
-        elif opcode == _OP_SCHEMA:
-            schema = _parse(Schema, inner)
-            mfile.schemas.setdefault(schema.id, schema)
-        elif opcode == _OP_CHANNEL:
-            mfile.add_channel(_parse(Channel, inner))
-    messages.sort(key=lambda m: m[0])
-    return chunk.compression, messages
-
-
-def _load_metadata_record(mfile: _McapFile, body: bytes) -> None:
+def _keep_rosbag2_metadata(mfile: _McapFile, record: Any) -> None:
     """Keep the last 'rosbag2' metadata record."""
-    record = _parse(Metadata, body)
     if record.name == 'rosbag2':
         mfile.rosbag2_metadata = dict(record.metadata)
 
 
-def _read_summary(mfile: _McapFile, handle: Any, data_start: int) -> bool:
-    """Fill mfile from the summary section; return False when it is missing or unusable."""
-    size = mfile.size
-    if size < data_start + _FOOTER_RECORD + 8:
-        return False
-    tail = _read_at(handle, size - _FOOTER_RECORD - 8, _FOOTER_RECORD + 8)
-    if tail[-8:] != _MAGIC or tail[0] != _OP_FOOTER:
-        return False
+def _footer_summary_start(handle: Any, size: int, data_start: int) -> int | None:
+    """Return where the summary starts if the footer is intact and the summary CRC holds.
+
+    The mcap library reads the summary without checking its CRC; a damaged summary would
+    send its seeks astray, so the file is then scanned instead.
+    """
+    footer_at = size - _FOOTER_RECORD - len(_MAGIC)
+    if footer_at < data_start:
+        return None
+    tail = _read_at(handle, footer_at, _FOOTER_RECORD + len(_MAGIC))
+    if tail[-8:] != _MAGIC or tail[0] != Opcode.FOOTER:
+        return None
     if struct.unpack_from('<Q', tail, 1)[0] != 20:
-        return False
+        return None
     summary_start, _, summary_crc = struct.unpack_from('<QQI', tail, 9)
-    footer_start = size - _FOOTER_RECORD - 8
-    if summary_start == 0 or not data_start <= summary_start <= footer_start:
+    if summary_start == 0 or not data_start <= summary_start <= footer_at:
+        return None
+    if summary_crc:
+        blob = _read_at(handle, summary_start, footer_at - summary_start)
+        if zlib.crc32(tail[:25], zlib.crc32(blob)) != summary_crc:
+            return None
+    return summary_start
+
+
+def _read_summary(mfile: _McapFile, reader: SeekingReader, handle: Any,
+                  data_start: int) -> bool:
+    """Fill mfile from the summary section; return False when it is missing or unusable."""
+    summary_start = _footer_summary_start(handle, mfile.size, data_start)
+    if summary_start is None:
         return False
-    blob = _read_at(handle, summary_start, footer_start - summary_start)
-    if summary_crc and zlib.crc32(tail[:25], zlib.crc32(blob)) != summary_crc:
-        return False
-    statistics = None
-    chunk_indexes: list[Any] = []
-    metadata_indexes: list[Any] = []
-    channels: list[Any] = []
     try:
-        for opcode, body in _iter_buffer_records(blob):
-            if opcode == _OP_SCHEMA:
-                schema = _parse(Schema, body)
-                mfile.schemas.setdefault(schema.id, schema)
-            elif opcode == _OP_CHANNEL:
-                channels.append(_parse(Channel, body))
-            elif opcode == _OP_STATISTICS:
-                statistics = _parse(Statistics, body)
-            elif opcode == _OP_CHUNK_INDEX:
-                chunk_indexes.append(_parse(ChunkIndex, body))
-            elif opcode == _OP_METADATA_INDEX:
-                metadata_indexes.append(_parse(MetadataIndex, body))
-        for channel in channels:
+        summary = reader.get_summary()
+    except Exception:
+        return False
+    if summary is None or summary.statistics is None:
+        return False
+    statistics = summary.statistics
+    try:
+        for schema in summary.schemas.values():
+            mfile.add_schema(schema)
+        for channel in summary.channels.values():
             mfile.add_channel(channel)
     except _Corrupt:
-        return False
-    if statistics is None:
         return False
     counts = {int(k): int(v) for k, v in statistics.channel_message_counts.items()}
     if any(cid not in mfile.channels for cid, n in counts.items() if n):
         return False
     if sum(counts.values()) != statistics.message_count:
         return False
-    if statistics.message_count and not chunk_indexes:
+    if statistics.message_count and not summary.chunk_indexes:
         return False  # messages outside chunks: only a scan finds them
-    for index in chunk_indexes:
+    for index in summary.chunk_indexes:
         if (index.chunk_start_offset < data_start
                 or index.chunk_start_offset + index.chunk_length > summary_start
-                or index.message_start_time > index.message_end_time):
+                or index.message_start_time > index.message_end_time
+                or index.uncompressed_size > _MAX_CHUNK_BYTES
+                or any(int(k) not in mfile.channels for k in index.message_index_offsets)):
             return False
-        known = frozenset(int(k) for k in index.message_index_offsets)
-        mfile.chunks.append(_ChunkRef(
-            index.chunk_start_offset, index.message_start_time, index.message_end_time,
-            known or None))
         mfile.compressions.add(index.compression or 'none')
     mfile.counts = counts
     if statistics.message_count:
         mfile.start = statistics.message_start_time
         mfile.end = max(statistics.message_end_time, statistics.message_start_time)
-    for index in metadata_indexes:
-        if index.name != 'rosbag2':
-            continue
-        try:
-            opcode, body = _record_at(handle, index.offset, size)
-            if opcode == _OP_METADATA:
-                _load_metadata_record(mfile, body)
-        except _Corrupt:
-            pass
+    try:
+        for record in reader.iter_metadata():
+            _keep_rosbag2_metadata(mfile, record)
+    except Exception:
+        pass  # the metadata record only adds the distribution's name
     return True
 
 
@@ -321,55 +233,73 @@ def _scan(mfile: _McapFile, handle: Any, data_start: int) -> None:
     notes: list[str] = []
     pos = data_start
     while True:
-        if pos + 9 > size:
+        if pos + _RECORD_HEAD.size > size:
             notes.append(f'file cut short at byte {pos}' if pos != size
                          else 'file has no summary (not closed)')
             break
-        head = _read_at(handle, pos, 9)
-        opcode = head[0]
-        (length,) = struct.unpack_from('<Q', head, 1)
-        if length > size - pos - 9:
+        opcode, length = _RECORD_HEAD.unpack(_read_at(handle, pos, _RECORD_HEAD.size))
+        if length > size - pos - _RECORD_HEAD.size:
             notes.append(f'record at byte {pos} cut short')
             break
-        if opcode in (_OP_DATA_END, _OP_FOOTER):
+        if opcode in (Opcode.DATA_END, Opcode.FOOTER):
             notes.append('summary section unreadable')
             break
         try:
-            if opcode == _OP_CHUNK:
+            if opcode in (Opcode.CHUNK, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE,
+                          Opcode.METADATA):
+                body = _read_at(handle, pos + _RECORD_HEAD.size, length)
+            if opcode == Opcode.CHUNK:
                 try:
-                    compression, messages = _chunk_contents(
-                        mfile, _read_at(handle, pos + 9, length))
-                except (_Corrupt, BagError) as err:
+                    compression, messages = _chunk_contents(mfile, body)
+                except _Corrupt as err:
                     notes.append(f'skipped damaged chunk at byte {pos} ({err})')
                     messages = []
-                kept = [m for m in messages if m[2] in mfile.channels]
-                if kept:
-                    for _, _, channel_id, _ in kept:
+                if messages:
+                    for _, _, channel_id, _ in messages:
                         mfile.counts[channel_id] = mfile.counts.get(channel_id, 0) + 1
-                    mfile.note_time(kept[0][0])
-                    mfile.note_time(kept[-1][0])
-                    mfile.chunks.append(_ChunkRef(
-                        pos, kept[0][0], kept[-1][0], frozenset(m[2] for m in kept)))
+                    mfile.note_time(messages[0][0])
+                    mfile.note_time(messages[-1][0])
+                    mfile.chunks.append((messages[0][0], pos))
                     mfile.compressions.add(compression or 'none')
-            elif opcode == _OP_SCHEMA:
-                schema = _parse(Schema, _read_at(handle, pos + 9, length))
-                mfile.schemas.setdefault(schema.id, schema)
-            elif opcode == _OP_CHANNEL:
-                mfile.add_channel(_parse(Channel, _read_at(handle, pos + 9, length)))
-            elif opcode == _OP_MESSAGE:
-                channel_id, log_time, publish_time, payload = _parse_message(
-                    _read_at(handle, pos + 9, length))
-                if channel_id in mfile.channels:
-                    mfile.loose.append((log_time, publish_time, channel_id, payload))
-                    mfile.counts[channel_id] = mfile.counts.get(channel_id, 0) + 1
-                    mfile.note_time(log_time)
-            elif opcode == _OP_METADATA:
-                _load_metadata_record(mfile, _read_at(handle, pos + 9, length))
+            elif opcode == Opcode.SCHEMA:
+                mfile.add_schema(_parse(Schema, body))
+            elif opcode == Opcode.CHANNEL:
+                mfile.add_channel(_parse(Channel, body))
+            elif opcode == Opcode.MESSAGE:
+                message = _parse(Message, body)
+                if message.channel_id in mfile.channels:
+                    mfile.loose.append((message.log_time, message.publish_time,
+                                        message.channel_id, bytes(message.data)))
+                    mfile.counts[message.channel_id] = mfile.counts.get(
+                        message.channel_id, 0) + 1
+                    mfile.note_time(message.log_time)
+            elif opcode == Opcode.METADATA:
+                _keep_rosbag2_metadata(mfile, _parse(Metadata, body))
         except _Corrupt as err:
             notes.append(f'damaged record at byte {pos}: {err}')
             break
-        pos += 9 + length
+        pos += _RECORD_HEAD.size + length
+    mfile.loose.sort(key=lambda m: m[0])
+    mfile.chunks.sort()
     mfile.problem = '; '.join(notes)
+
+
+def _chunk_contents(
+        mfile: _McapFile, body: bytes) -> tuple[str, list[tuple[int, int, int, bytes]]]:
+    """Register a chunk's schemas and channels; return its compression and sorted messages."""
+    chunk = _parse(Chunk, body)
+    messages: list[tuple[int, int, int, bytes]] = []
+    for record in _chunk_records(chunk):
+        if isinstance(record, Message):
+            messages.append((record.log_time, record.publish_time, record.channel_id,
+                             bytes(record.data)))
+        elif isinstance(record, Schema):
+            mfile.add_schema(record)
+        elif isinstance(record, Channel):
+            mfile.add_channel(record)
+    messages = [m for m in messages if m[2] in mfile.channels]
+    messages.sort(key=lambda m: m[0])
+    return chunk.compression, messages
 
 
 def _open_mcap(path: Path) -> _McapFile:
@@ -390,19 +320,21 @@ def _open_mcap(path: Path) -> _McapFile:
             raise BagError(f"'{path}' is not an MCAP file")
         try:
             opcode, body = _record_at(handle, 8, size)
-            if opcode != _OP_HEADER:
+            if opcode != Opcode.HEADER:
                 raise _Corrupt('no header record')
-            header = _parse(Header, body)
-        except _Corrupt as err:
+            handle.seek(0)
+            reader = SeekingReader(handle, validate_crcs=True, record_size_limit=size)
+            header = reader.get_header()
+        except (_Corrupt, McapError, ValueError, struct.error) as err:
             raise BagError(f"'{path}' is not a readable MCAP file: {err}") from None
         if header.profile != 'ros2':
             raise BagError(
                 f"'{path}' is an MCAP file with profile '{header.profile}', "
                 "not a ROS 2 bag (profile 'ros2')")
         mfile.profile, mfile.library = header.profile, header.library
-        data_start = 8 + 9 + len(body)
+        data_start = 8 + _RECORD_HEAD.size + len(body)
         try:
-            usable = _read_summary(mfile, handle, data_start)
+            usable = _read_summary(mfile, reader, handle, data_start)
         except _Corrupt:
             usable = False
         if not usable:
@@ -420,17 +352,66 @@ def _natural_key(path: Path) -> tuple[str, int, str]:
     return path.stem, -1, path.name
 
 
-def _read_metadata_yaml(path: Path) -> dict[str, Any] | None:
-    """Return rosbag2_bagfile_information from metadata.yaml, or None when unreadable."""
+def _read_metadata_yaml(path: Path) -> tuple[dict[str, Any] | None, str]:
+    """Return (rosbag2_bagfile_information, '') or (None, why it cannot be used)."""
+    import yaml
     try:
-        import yaml
-        document = yaml.safe_load(path.read_text(encoding='utf-8', errors='replace'))
-    except Exception:
-        return None
-    if not isinstance(document, dict):
-        return None
-    info_node = document.get('rosbag2_bagfile_information')
-    return info_node if isinstance(info_node, dict) else None
+        document = yaml.safe_load(path.read_bytes().decode('utf-8'))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError) as err:
+        reason = ' '.join(str(err).split()[:12]) if isinstance(err, yaml.YAMLError) \
+            else type(err).__name__
+        return None, f'{path} is unreadable ({reason}); read the .mcap files without it'
+    node = document.get('rosbag2_bagfile_information') if isinstance(document, dict) else None
+    if not isinstance(node, dict):
+        return None, (f'{path} has no rosbag2_bagfile_information mapping; read the .mcap '
+                      'files without it')
+    return node, ''
+
+
+_MSG_FIELD = re.compile(r'^\s*([A-Za-z0-9_/]+(?:\[[^\]]*\])?(?:<=\d+)?)\s+([A-Za-z0-9_]+)')
+
+
+def _schema_fields(text: str) -> list[str]:
+    """Return the field names a ros2msg schema text defines for its own type (constants out)."""
+    own = text.split('\n' + '=' * 80 + '\n', 1)[0]
+    names = []
+    for line in own.splitlines():
+        line = line.split('#', 1)[0]
+        match = _MSG_FIELD.match(line)
+        if match is None:
+            continue
+        rest = line[match.end():].lstrip()
+        if rest.startswith('='):
+            continue            # a constant
+        names.append(match.group(2))
+    return names
+
+
+def schema_mismatch(type_name: str, encoding: str, text: bytes) -> str:
+    """Return why a schema's text does not define the installed type it names ('' if it does).
+
+    Only types whose Python class is installed are checked: the bytes are decoded with that
+    class, so a text describing other fields means the messages cannot be trusted.
+    """
+    try:
+        cls = message_class(type_name)
+    except BagError:
+        return ''
+    expected = list(cls.get_fields_and_field_types())
+    source = bytes(text).decode('utf-8', errors='replace')
+    if encoding == 'ros2msg':
+        found = _schema_fields(source)
+        if found == expected:
+            return ''
+        shown = ', '.join(found[:6]) + (', ...' if len(found) > 6 else '')
+        return (f"its schema text defines the fields ({shown or 'none'}), not those of "
+                f"{type_name} ({', '.join(expected)})")
+    if encoding == 'ros2idl':
+        short = type_name.rsplit('/', 1)[-1]
+        if re.search(rf'\bstruct\s+{re.escape(short)}\s*\{{', source):
+            return ''
+        return f'its IDL schema text defines no struct {short}'
+    return f"its schema encoding '{encoding}' is not a ROS 2 one"
 
 
 @dataclass(frozen=True)
@@ -445,15 +426,22 @@ class TopicInfo:
     type_hash: str
 
 
+# log time, file index, order within the file, channel id, publish time, data
+_Row = tuple[int, int, int, int, int, bytes]
+
+
 class BagReader:
     """Read a rosbag2 bag directory (metadata.yaml v8/v9 or none) or a bare .mcap file.
 
     Complete files are read through their summary and indexes.  A file without a
     usable summary (a recording that was killed, a file cut short) is read record by
-    record up to the first damaged one; `recovered` is then True.
+    record up to the first damaged one; `recovered` is then True.  What could still be
+    read in full but needs saying (an unreadable metadata.yaml, a schema text that does
+    not define its type, a recovered file) is in `warnings` and `problems` and logged once
+    (logger ``cob_icm_controller.bag.reader``, shown on stderr without a logging setup).
     """
 
-    def __init__(self, path: str | os.PathLike[str]) -> None:
+    def __init__(self, path: str | os.PathLike[str], *, log_problems: bool = True) -> None:
         """Open the bag and read its index (or recover it from the records)."""
         try:
             self._open(Path(os.fspath(path)))
@@ -461,11 +449,23 @@ class BagReader:
             raise
         except Exception as err:  # never a traceback for a bad input
             raise BagError(f"cannot read bag '{path}': {type(err).__name__}: {err}") from None
+        self._mismatch: dict[tuple[int, int], str] = {}
+        self._warnings = list(self._yaml_problems)
+        for index, mfile in enumerate(self._files):
+            for channel in mfile.channels.values():
+                why = self._schema_problem(index, channel)
+                if why:
+                    self._warnings.append(
+                        f"topic '{channel.topic}' ({channel.type_name}): {why}; its messages "
+                        'cannot be decoded as that type')
+        for line in self._warnings + (self.problems if log_problems else []):
+            _log.warning('warning: %s', line)
 
     def _open(self, path: Path) -> None:
         """Resolve the files of the bag and read each."""
         self._path = path
         self._metadata: dict[str, Any] | None = None
+        self._yaml_problems: list[str] = []
         if not path.exists():
             raise BagError(f"no such bag: '{path}'")
         if path.is_file() and path.name == 'metadata.yaml':
@@ -484,7 +484,9 @@ class BagReader:
         meta_path = directory / 'metadata.yaml'
         listed: list[Path] = []
         if meta_path.is_file():
-            self._metadata = _read_metadata_yaml(meta_path)
+            self._metadata, problem = _read_metadata_yaml(meta_path)
+            if problem:
+                self._yaml_problems.append(problem)
         if self._metadata is not None:
             storage = self._metadata.get('storage_identifier')
             if isinstance(storage, str) and storage and storage != 'mcap':
@@ -515,6 +517,15 @@ class BagReader:
             raise BagError(f"bag '{directory}' has metadata.yaml but none of its .mcap files")
         raise BagError(f"'{directory}' is not a rosbag2 bag: no metadata.yaml and no .mcap file")
 
+    def _schema_problem(self, index: int, channel: _Channel) -> str:
+        """Return (and cache) why a channel's schema text contradicts its type ('' if not)."""
+        key = (index, channel.id)
+        if key not in self._mismatch:
+            self._mismatch[key] = (
+                schema_mismatch(channel.type_name, channel.schema_encoding,
+                                channel.schema_text) if channel.type_name else '')
+        return self._mismatch[key]
+
     # -- summary ---------------------------------------------------------------------------
 
     @property
@@ -536,6 +547,11 @@ class BagReader:
     def problems(self) -> list[str]:
         """Return a line per file that was recovered, saying why."""
         return [f'{f.path.name}: {f.problem}' for f in self._files if f.recovered]
+
+    @property
+    def warnings(self) -> list[str]:
+        """Return a line per thing that was read in full but needs saying."""
+        return list(self._warnings)
 
     @property
     def metadata(self) -> dict[str, Any] | None:
@@ -623,82 +639,114 @@ class BagReader:
 
     # -- messages --------------------------------------------------------------------------
 
-    def _iter(self, topics: Iterable[str] | str | None
-              ) -> Iterator[tuple[_Channel, int, int, bytes]]:
-        """Yield (channel, log time, publish time, data) in log-time order."""
-        if isinstance(topics, str):
-            topics = [topics]
-        wanted_topics = None if topics is None else set(topics)
-        wanted: list[set[int]] = [
-            {c.id for c in f.channels.values()
-             if wanted_topics is None or c.topic in wanted_topics}
-            for f in self._files]
-        sources: list[tuple[int, int, int, Any]] = []
-        for index, mfile in enumerate(self._files):
-            for ref in mfile.chunks:
-                if ref.channels is None or ref.channels & wanted[index]:
-                    sources.append((ref.start, index, ref.offset, ref))
-            if mfile.loose:
-                loose = sorted(mfile.loose, key=lambda m: m[0])
-                sources.append((loose[0][0], index, -1, loose))
-        sources.sort(key=lambda s: (s[0], s[1], s[2]))
-        handles: dict[int, Any] = {}
-        heap: list[tuple[int, int, int, int, int, bytes]] = []
-        counter = itertools.count()
-        position = 0
-        try:
-            while position < len(sources) or heap:
-                while position < len(sources) and (not heap or sources[position][0] <= heap[0][0]):
-                    _, index, _, source = sources[position]
-                    position += 1
-                    if isinstance(source, list):
-                        messages = source
-                    else:
-                        messages = self._load_chunk(index, source, handles)
-                    for log_time, publish_time, channel_id, payload in messages:
-                        if channel_id in wanted[index]:
-                            heapq.heappush(heap, (log_time, next(counter), index, channel_id,
-                                                  publish_time, payload))
-                if heap:
-                    log_time, _, index, channel_id, publish_time, payload = heapq.heappop(heap)
-                    yield (self._files[index].channels[channel_id], log_time, publish_time,
-                           payload)
-        finally:
-            for handle in handles.values():
-                handle.close()
+    def _check_schemas(self, wanted: list[set[int]]) -> None:
+        """Raise BagError when a wanted topic's schema text does not define its type."""
+        for index, ids in enumerate(wanted):
+            for channel_id in sorted(ids):
+                channel = self._files[index].channels[channel_id]
+                why = self._schema_problem(index, channel)
+                if why:
+                    raise BagError(
+                        f"topic '{channel.topic}' in '{self._files[index].path}' is recorded as "
+                        f'{channel.type_name}, but {why}: its messages cannot be trusted')
 
-    def _load_chunk(self, index: int, ref: _ChunkRef,
-                    handles: dict[int, Any]) -> list[tuple[int, int, int, bytes]]:
-        """Return the messages of one chunk, sorted by log time."""
+    def _file_rows(self, index: int, ids: set[int],
+                   topics: list[str] | None) -> Iterator[_Row]:
+        """Yield one file's wanted messages in log-time order."""
         mfile = self._files[index]
+        if not ids:
+            return
+        if mfile.recovered:
+            yield from self._recovered_rows(index, ids)
+            return
         try:
-            if index not in handles:
-                handles[index] = open(mfile.path, 'rb')
-            opcode, body = _record_at(handles[index], ref.offset, mfile.size)
-            if opcode != _OP_CHUNK:
-                raise _Corrupt('index does not point at a chunk')
-            _, messages = _chunk_contents(mfile, body)
-            return [m for m in messages if m[2] in mfile.channels]
-        except _Corrupt as err:
-            raise BagError(
-                f"damaged chunk at byte {ref.offset} of '{mfile.path}': {err}") from None
+            handle = open(mfile.path, 'rb')
         except OSError as err:
             raise BagError(f"cannot read '{mfile.path}': {err.strerror or err}") from None
+        with handle:
+            reader = SeekingReader(handle, validate_crcs=True, record_size_limit=mfile.size)
+            iterator = reader.iter_messages(topics=topics, log_time_order=True)
+            order = 0
+            while True:
+                try:
+                    _, channel, message = next(iterator)
+                except StopIteration:
+                    return
+                except MemoryError:
+                    raise BagError(f"damaged chunk in '{mfile.path}': a chunk claims more "
+                                   'memory than there is') from None
+                except Exception as err:
+                    reason = ' '.join(str(err).split()) or type(err).__name__
+                    raise BagError(f"damaged chunk in '{mfile.path}': {reason}") from None
+                if channel.id in ids:
+                    order += 1
+                    yield (message.log_time, index, order, channel.id, message.publish_time,
+                           bytes(message.data))
 
-    def _records(self, topics):
-        """Yield (channel, log_time, publish_time, payload), errors as one-line BagErrors."""
-        iterator = self._iter(topics)
-        while True:
-            try:
-                record = next(iterator)
-            except StopIteration:
-                return
-            except BagError:
-                raise
-            except Exception as err:
-                raise BagError(f"cannot read bag '{self._path}': {type(err).__name__}: {err}"
-                               ) from None
-            yield record
+    def _recovered_rows(self, index: int, ids: set[int]) -> Iterator[_Row]:
+        """Yield a recovered file's messages in log-time order, loading chunks as needed."""
+        mfile = self._files[index]
+        sources: list[tuple[int, int, Any]] = [(start, offset, None)
+                                               for start, offset in mfile.chunks]
+        if mfile.loose:
+            sources.append((mfile.loose[0][0], -1, mfile.loose))
+        sources.sort(key=lambda s: (s[0], s[1]))
+        heap: list[tuple[int, int, int, int, bytes]] = []
+        order = 0
+        position = 0
+        with open(mfile.path, 'rb') as handle:
+            while position < len(sources) or heap:
+                while position < len(sources) and (
+                        not heap or sources[position][0] <= heap[0][0]):
+                    _, offset, loose = sources[position]
+                    position += 1
+                    if loose is None:
+                        try:
+                            opcode, body = _record_at(handle, offset, mfile.size)
+                            if opcode != Opcode.CHUNK:
+                                raise _Corrupt('no chunk where the scan found one')
+                            _, loose = _chunk_contents(mfile, body)
+                        except (_Corrupt, OSError) as err:
+                            raise BagError(f"damaged chunk at byte {offset} of '{mfile.path}': "
+                                           f'{err}') from None
+                    for log_time, publish_time, channel_id, payload in loose:
+                        if channel_id in ids:
+                            order += 1
+                            heapq.heappush(heap, (log_time, order, channel_id, publish_time,
+                                                  payload))
+                if heap:
+                    log_time, order_of, channel_id, publish_time, payload = heapq.heappop(heap)
+                    yield log_time, index, order_of, channel_id, publish_time, payload
+
+    def _records(self, topics: Iterable[str] | str | None, check_schemas: bool = True
+                 ) -> Iterator[tuple[_Channel, int, int, bytes]]:
+        """Yield (channel, log time, publish time, data) of every file, in log-time order."""
+        if isinstance(topics, str):
+            topics = [topics]
+        names = None if topics is None else sorted(set(topics))
+        wanted = [{c.id for c in f.channels.values() if names is None or c.topic in names}
+                  for f in self._files]
+        if check_schemas:
+            self._check_schemas(wanted)
+        streams = [self._file_rows(i, ids, names) for i, ids in enumerate(wanted)]
+        merged = heapq.merge(*streams, key=lambda row: (row[0], row[1], row[2]))
+        try:
+            for log_time, index, _, channel_id, publish_time, payload in merged:
+                yield self._files[index].channels[channel_id], log_time, publish_time, payload
+        except BagError:
+            raise
+        except Exception as err:
+            raise BagError(f"cannot read bag '{self._path}': {type(err).__name__}: {err}"
+                           ) from None
+
+    def verify(self) -> None:
+        """Read every message of the complete files (chunk CRCs checked).
+
+        Raises BagError at the first damaged chunk: a chunk whose bytes fail their CRC
+        cannot be trusted.  (A recovered file's chunks were checked by its scan.)
+        """
+        for _ in self._records(None, check_schemas=False):
+            pass
 
     def messages(self, topics: Iterable[str] | str | None = None
                  ) -> Iterator[tuple[str, str, int, int, bytes]]:
@@ -742,8 +790,12 @@ class BagReader:
 
 
 def info(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """Return a bag's topics, types, counts, time range, compression and size."""
-    reader = BagReader(path)
+    """Return a bag's topics, types, counts, time range, compression and size.
+
+    Every chunk is read, so that one failing its CRC is found (a BagError).
+    """
+    reader = BagReader(path, log_problems=False)
+    reader.verify()
     return {
         'path': str(reader.path),
         'files': [str(p) for p in reader.files],
@@ -758,6 +810,7 @@ def info(path: str | os.PathLike[str]) -> dict[str, Any]:
         'duration_ns': reader.duration_ns,
         'recovered': reader.recovered,
         'problems': reader.problems,
+        'warnings': reader.warnings,
         'topics': [
             {'name': t.name, 'type': t.type, 'count': t.count,
              'serialization_format': t.serialization_format, 'type_hash': t.type_hash}
