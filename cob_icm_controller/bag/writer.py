@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import json
 import os
-import re
 import shutil
 import struct
 import threading
@@ -13,6 +11,7 @@ from pathlib import Path
 from typing import IO, Any, Sequence
 
 from mcap.writer import CompressionType, Writer as _McapWriter
+import yaml
 
 from .schema import (
     BagError, canonical_type_name, definition_and_encoding, type_hash, type_name_of)
@@ -53,55 +52,29 @@ def _library_string() -> str:
 # ----------------------------------------------------------------------------------------
 # YAML in the layout yaml-cpp gives rosbag2's metadata (block style, sequences indented)
 
-_PLAIN = re.compile(r'^[A-Za-z0-9_/][A-Za-z0-9_/.\-+]*$')
-_RESERVED = {'~', 'null', 'true', 'false', 'yes', 'no', 'on', 'off', 'y', 'n'}
-_NUMBERLIKE = re.compile(r'^[-+]?(\.?[0-9]|0x|0o)')
+
+class _RosbagDumper(yaml.SafeDumper):
+    """PyYAML's safe dumper set to yaml-cpp's block layout: sequences indented, None as ~."""
+
+    def increase_indent(self, flow: bool = False, indentless: bool = False) -> None:
+        """Indent a sequence under its key, as yaml-cpp does (PyYAML would not)."""
+        super().increase_indent(flow, False)
 
 
-def _scalar(value: Any) -> str:
-    """Return a YAML scalar for a str, bool or int value."""
-    if isinstance(value, bool):
-        return 'true' if value else 'false'
-    if isinstance(value, int):
-        return str(value)
-    text = str(value)
-    if _PLAIN.match(text) and text.lower() not in _RESERVED and not _NUMBERLIKE.match(text):
-        return text
-    return json.dumps(text)  # a JSON string is a valid YAML double-quoted scalar
-
-
-def _emit(node: Any, indent: int, out: list[str]) -> None:
-    """Append block-style YAML lines for a mapping or a sequence."""
-    pad = ' ' * indent
-    if isinstance(node, dict):
-        for key, value in node.items():
-            if isinstance(value, (dict, list)) and value:
-                out.append(f'{pad}{key}:')
-                _emit(value, indent + 2, out)
-            elif isinstance(value, dict) or value is None:
-                out.append(f'{pad}{key}: ~')
-            elif isinstance(value, list):
-                out.append(f'{pad}{key}: []')
-            else:
-                out.append(f'{pad}{key}: {_scalar(value)}')
-    else:
-        for item in node:
-            if isinstance(item, (dict, list)) and item:
-                sub: list[str] = []
-                _emit(item, indent + 2, sub)
-                out.append(f'{pad}- {sub[0][indent + 2:]}')
-                out.extend(sub[1:])
-            else:
-                out.append(f'{pad}- {_scalar(item)}')
+_RosbagDumper.add_representer(
+    type(None), lambda dumper, _: dumper.represent_scalar('tag:yaml.org,2002:null', '~'))
 
 
 def dump_yaml(node: Any, indent: int = 0) -> str:
     """Return block YAML for a dict or list, without a trailing newline (like YAML::Dump)."""
-    if not node:
-        return '[]' if isinstance(node, list) else '~'
-    out: list[str] = []
-    _emit(node, indent, out)
-    return '\n'.join(out)
+    text = yaml.dump(node, Dumper=_RosbagDumper, default_flow_style=False, sort_keys=False,
+                     allow_unicode=True, width=2**31 - 1)
+    if text.endswith('\n...\n'):          # a lone scalar ends with a document end marker
+        text = text[:-4]
+    text = text.rstrip('\n')
+    if indent:
+        text = '\n'.join(' ' * indent + line if line else line for line in text.split('\n'))
+    return text
 
 
 def _rmw_time(ns: int) -> dict[str, int]:
