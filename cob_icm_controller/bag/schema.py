@@ -5,11 +5,11 @@ from __future__ import annotations
 import functools
 import importlib
 import json
-import os
 import re
-import sys
 from pathlib import Path
 from typing import Any
+
+from ..cdr import EMBEDDED_MSG, package_share_directory, type_hash as _computed_type_hash
 
 __all__ = [
     'BagError',
@@ -69,40 +69,6 @@ def canonical_type_name(type_name: str) -> str:
     return f'{package}/{kind}/{name}'
 
 
-def _prefixes() -> list[Path]:
-    """Return the install prefixes searched for package share directories."""
-    env = os.environ.get('AMENT_PREFIX_PATH', '')
-    prefixes = [Path(p) for p in env.split(os.pathsep) if p]
-    if not prefixes:
-        prefixes = [Path(sys.prefix)]
-    return prefixes
-
-
-def package_share_directory(package: str) -> Path | None:
-    """Return the share directory of an installed ROS package, or None."""
-    try:
-        from ament_index_python.packages import (
-            PackageNotFoundError, get_package_share_directory)
-    except ImportError:  # pragma: no cover - ament_index_python ships with rclpy
-        get_package_share_directory = None  # type: ignore[assignment]
-        PackageNotFoundError = LookupError  # type: ignore[assignment,misc]
-    if get_package_share_directory is not None:
-        if os.environ.get('AMENT_PREFIX_PATH'):
-            try:
-                return Path(get_package_share_directory(package))
-            except (PackageNotFoundError, ValueError, OSError):
-                pass
-        else:
-            for prefix in _prefixes():
-                marker = prefix / 'share' / 'ament_index' / 'resource_index' / 'packages'
-                if (marker / package).is_file() and (prefix / 'share' / package).is_dir():
-                    return prefix / 'share' / package
-    fallback = Path(sys.prefix) / 'share' / package
-    if fallback.is_dir():
-        return fallback
-    return None
-
-
 def _interface_file(package: str, kind: str, name: str, extension: str) -> Path | None:
     """Return the path of an interface definition file, or None when it is missing."""
     share = package_share_directory(package)
@@ -124,6 +90,9 @@ def _read_definition(dep_name: str, extension: str) -> tuple[str, str]:
     package, kind, name = match.group(1), match.group(2) or 'msg', match.group(3)
     path = _interface_file(package, 'srv' if kind == 'srv' else 'msg', name, extension)
     if path is None:
+        embedded = EMBEDDED_MSG.get(f'{package}/{kind}/{name}')
+        if embedded is not None and extension == '.msg':
+            return embedded, package
         raise _NotFound(dep_name)
     # Read bytes and decode without newline translation: the text is kept verbatim.
     return path.read_bytes().decode('utf-8', errors='replace'), package
@@ -205,7 +174,7 @@ def type_hash(type_name: str) -> str:
     canonical = f'{package}/{kind}/{name}'
     path = _interface_file(package, kind, name, '.json')
     if path is None:
-        return ''
+        return _computed_type_hash(canonical) if canonical in EMBEDDED_MSG else ''
     try:
         data = json.loads(path.read_text(encoding='utf-8'))
         for entry in data.get('type_hashes', []):

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import os
 import shutil
-import struct
 import threading
 import time
 from pathlib import Path
@@ -13,6 +12,7 @@ from typing import IO, Any, Sequence
 from mcap.writer import CompressionType, Writer as _McapWriter
 import yaml
 
+from ..cdr import serialize
 from .schema import (
     BagError, canonical_type_name, definition_and_encoding, type_hash, type_name_of)
 
@@ -20,7 +20,6 @@ __all__ = [
     'BagWriter',
     'DEFAULT_CHUNK_SIZE',
     'DEFAULT_FLUSH_INTERVAL_S',
-    'cdr_length',
     'METADATA_VERSION',
     'default_qos_dict',
     'dump_yaml',
@@ -136,153 +135,6 @@ def _qos_dicts(qos_profile: Any) -> list[dict[str, Any]]:
     if isinstance(qos_profile, (list, tuple)):
         return [p if isinstance(p, dict) else qos_to_dict(p) for p in qos_profile]
     return [qos_to_dict(qos_profile)]
-
-
-# ----------------------------------------------------------------------------------------
-# Exact CDR length of rclpy's serialization (its buffer can carry uninitialised slack)
-
-_CDR_SIZES = {
-    'boolean': 1, 'octet': 1, 'char': 1, 'int8': 1, 'uint8': 1,
-    'int16': 2, 'uint16': 2, 'short': 2, 'unsigned short': 2,
-    'int32': 4, 'uint32': 4, 'long': 4, 'unsigned long': 4, 'float': 4,
-    'int64': 8, 'uint64': 8, 'long long': 8, 'unsigned long long': 8, 'double': 8,
-}
-
-# A layout plan is a tuple of steps, one per field:
-#   (_BASIC, size, n)  n primitives of `size` bytes (aligned to size)
-#   (_STRING, n)       n strings (uint32 length incl. NUL, then the bytes)
-#   (_STRUCT, plan, n) n nested messages
-#   (_SEQUENCE, step)  a uint32 count, then `step` repeated count times
-_BASIC, _STRING, _STRUCT, _SEQUENCE = range(4)
-_PLANS: dict[Any, tuple[Any, ...]] = {}
-_serialize_message: Any = None
-
-
-class _CdrWalkError(Exception):
-    """The CDR length could not be worked out (internal)."""
-
-
-def _step(type_: Any, n: int) -> tuple[Any, ...]:
-    """Return the plan step for n values of a rosidl type."""
-    import importlib
-
-    from rosidl_parser import definition as d
-    if isinstance(type_, d.BasicType):
-        size = _CDR_SIZES.get(type_.typename)
-        if size is None:
-            raise _CdrWalkError(f'unsupported type {type_.typename}')
-        return (_BASIC, size, n)
-    if isinstance(type_, d.AbstractWString):
-        raise _CdrWalkError('wstring')
-    if isinstance(type_, d.AbstractString):
-        return (_STRING, n)
-    if isinstance(type_, d.NamespacedType):
-        module = importlib.import_module('.'.join(type_.namespaces))
-        return (_STRUCT, _plan(getattr(module, type_.name)), n)
-    if isinstance(type_, d.Array):
-        inner = _step(type_.value_type, 1)
-        if inner[0] == _SEQUENCE:
-            raise _CdrWalkError('array of sequences')
-        return inner[:-1] + (inner[-1] * type_.size * n,)
-    if isinstance(type_, d.AbstractSequence):
-        if n != 1:
-            raise _CdrWalkError('array of sequences')
-        return (_SEQUENCE, _step(type_.value_type, 1))
-    raise _CdrWalkError(f'unsupported type {type_!r}')
-
-
-def _plan(cls: Any) -> tuple[Any, ...]:
-    """Return (and cache) the layout plan of a message class."""
-    plan = _PLANS.get(cls)
-    if plan is None:
-        slots = getattr(cls, 'SLOT_TYPES', None)
-        if slots is None:
-            raise _CdrWalkError(f'{cls!r} has no SLOT_TYPES')
-        # an empty message carries one uint8 placeholder
-        plan = tuple(_step(t, 1) for t in slots) or ((_BASIC, 1, 1),)
-        _PLANS[cls] = plan
-    return plan
-
-
-def _cdr_layout(cls: Any, data: bytes) -> tuple[int, list[tuple[int, int]]]:
-    """Return (length, alignment gaps as (offset, size)) of a CDR message of class cls."""
-    if len(data) < 4 or data[0] != 0:
-        raise _CdrWalkError('no CDR encapsulation header')
-    unpack = struct.Struct('<I' if data[1] == 1 else '>I').unpack_from
-    end = len(data)
-    gaps: list[tuple[int, int]] = []
-    # positions are absolute; alignment is relative to the end of the 4-byte header
-
-    def run(step: tuple[Any, ...], pos: int, repeat: int) -> int:
-        kind = step[0]
-        if kind == _BASIC:
-            size = step[1]
-            count = step[2] * repeat
-            if count:
-                gap = -(pos - 4) % size
-                if gap:
-                    gaps.append((pos, gap))
-                pos += gap + size * count
-        elif kind == _STRING:
-            for _ in range(step[1] * repeat):
-                gap = -(pos - 4) % 4
-                if gap:
-                    gaps.append((pos, gap))
-                pos += gap
-                if pos + 4 > end:
-                    raise _CdrWalkError('data ends early')
-                pos += 4 + unpack(data, pos)[0]
-        elif kind == _STRUCT:
-            plan = step[1]
-            for _ in range(step[2] * repeat):
-                for inner in plan:
-                    pos = run(inner, pos, 1)
-        else:
-            for _ in range(repeat):
-                gap = -(pos - 4) % 4
-                if gap:
-                    gaps.append((pos, gap))
-                pos += gap
-                if pos + 4 > end:
-                    raise _CdrWalkError('data ends early')
-                count = unpack(data, pos)[0]
-                pos = run(step[1], pos + 4, count)
-        if pos > end:
-            raise _CdrWalkError('data ends early')
-        return pos
-
-    pos = 4
-    for step in _plan(cls):
-        pos = run(step, pos, 1)
-    return pos, gaps
-
-
-def cdr_length(cls: Any, data: bytes) -> int:
-    """Return the number of bytes a CDR-serialized message of class cls really occupies."""
-    return _cdr_layout(cls, data)[0]
-
-
-def serialize(message: Any) -> bytes:
-    """Return a message's CDR bytes: no trailing slack, alignment padding zeroed.
-
-    rclpy's buffer can be longer than the data and its padding bytes are not
-    initialised; both are cleaned so that a bag holds only the message.
-    """
-    global _serialize_message
-    if _serialize_message is None:
-        from rclpy.serialization import serialize_message
-        _serialize_message = serialize_message
-    data = bytes(_serialize_message(message))
-    try:
-        length, gaps = _cdr_layout(type(message), data)
-    except (_CdrWalkError, ImportError, AttributeError):
-        return data
-    if not gaps:
-        return data if length == len(data) else data[:length]
-    clean = bytearray(data[:length])
-    for offset, size in gaps:
-        clean[offset:offset + size] = bytes(size)
-    return bytes(clean)
 
 
 # ----------------------------------------------------------------------------------------

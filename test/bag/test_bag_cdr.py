@@ -7,7 +7,7 @@ import math
 from hypothesis import given, settings, strategies as st
 
 from bag_testlib import TOPICS, make_message
-from cob_icm_controller.bag.writer import cdr_length, serialize
+from cob_icm_controller.cdr import serialize, walk
 
 _floats = st.floats(allow_nan=False, width=64)
 # ROS strings are C strings: no NUL inside
@@ -34,7 +34,7 @@ def _check(message: object, type_name: str) -> None:
     from rclpy.serialization import deserialize_message, serialize_message
     raw = serialize_message(message)
     clean = serialize(message)
-    assert len(clean) == cdr_length(type(message), raw) == _rosbags_length(type_name, clean)
+    assert len(clean) == walk(type(message), raw).end == _rosbags_length(type_name, clean)
     assert len(clean) <= len(raw)
     assert serialize(message) == clean  # padding is zeroed, so the bytes repeat
     assert deserialize_message(clean, type(message)) == message
