@@ -48,6 +48,24 @@ class SimResult:
     controller_config: ControllerConfig = field(default_factory=ControllerConfig)
 
 
+def _advance_capturing(plant, dt: float, captures, start_states):
+    """Advance the plant one cycle, storing its wheel states at the given offsets (s).
+
+    ``captures`` are (target, offset) pairs; ``start_states`` (3, T, N) receives the steer
+    angles, steer rates and drive rates.  Returns the end states as three lists.
+    """
+    done = 0.0
+    for j, offset in sorted(captures, key=lambda c: c[1]):
+        if offset > done:
+            plant.advance_values(offset - done)
+            done = offset
+        state = plant.state
+        start_states[0, j], start_states[1, j], start_states[2, j] = (
+            state.steer_angle, state.steer_rate, state.drive_rate)
+    angle, rate, _, drive_rate = plant.advance_values(dt - done)
+    return angle, rate, drive_rate
+
+
 def simulate(scenario: Scenario, controller: str = 'paper', *,
              base: BaseConfig | None = None,
              controller_config: ControllerConfig | None = None,
@@ -95,17 +113,40 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
         pack = struct.Struct(f'{width}d').pack
         packed = bytearray()
         target_rows = target.tolist()
+    # the wheel states each target's reference time starts from: when its first command
+    # takes effect (the target's start plus the command delay); cycle -> [(target, offset)]
+    delay = plant.config.delay
+    n_targets = len(scenario.times)
+    start_states = np.full((3, n_targets, n), np.nan)
+    capture: dict = {}
+    for j, k0 in enumerate(np.searchsorted(index, np.arange(n_targets))):
+        if k0 < k_total and index[k0] == j:
+            due = times[k0] + delay
+            kc = int(np.floor(due / dt + 1e-9))
+            offset = max(due - kc * dt, 0.0)
+            if offset < 1e-12 * max(1.0, dt):
+                offset = 0.0
+            if kc < k_total:
+                capture.setdefault(kc, []).append((j, offset))
     for k in range(k_total):
         if fast:
             values = step_lists(target_rows[k])
             command_values(*values)
-            p_angle, p_rate, _, p_drive_rate = advance_values(dt)
+            if k in capture:
+                p_angle, p_rate, p_drive_rate = _advance_capturing(
+                    plant, dt, capture[k], start_states)
+            else:
+                p_angle, p_rate, _, p_drive_rate = advance_values(dt)
             packed += pack(*values[0], *values[1], *values[4], *p_angle, *p_rate,
                            *p_drive_rate, *icm_values(), *debug_values())
         else:
             cmd = step(target[k], state)
             command(cmd)
-            state = advance(dt)
+            if k in capture:
+                _advance_capturing(plant, dt, capture[k], start_states)
+                state = plant.state
+            else:
+                state = advance(dt)
             out['steer_angle_cmd'][k] = cmd.steer_angle
             out['steer_rate_cmd'][k] = cmd.steer_rate
             out['drive_rate_cmd'][k] = cmd.drive_rate
@@ -148,7 +189,8 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                               drive_rate_cmd=log.drive_rate_cmd, steer_angle=log.steer_angle,
                               steer_rate=log.steer_rate, drive_rate=log.drive_rate,
                               target_limited=target_limited, target_index=index,
-                              target_times=scenario.times, initial_twist=initial_twist)
+                              target_times=scenario.times, initial_twist=initial_twist,
+                              delay=delay, start_states=tuple(start_states))
     metrics.update({'sim_time': k_total * dt, 'wall_time': wall, 'cycles': k_total,
                     'plant_clipped_steps': plant.clipped_steps,
                     # the sphere controller's own last-resort clips (0 for the others)

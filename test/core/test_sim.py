@@ -17,6 +17,8 @@ CONTRACT_METRICS = {
     'max_steer_rate', 'p99_steer_rate', 'steer_rate_limit', 'steer_rate_violations',
     'drive_rate_violations', 'min_icm_wheel_distance', 'max_slip', 'rms_slip',
     'mean_settle_time', 'unsettled_targets', 'rms_twist_error', 'sim_time', 'wall_time',
+    'settled_fraction', 'restricted_settle_time', 'median_settle_time',
+    'reference_settle_time', 'reference_settled_fraction', 'settle_ratio',
     'cycles', 'controller', 'scenario', 'seed'}
 
 
@@ -64,10 +66,14 @@ def test_metrics_have_the_contract_names(fig8_paper):
 def test_settle_times_by_hand():
     t = np.array([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
     index = np.array([0, 0, 0, 1, 1, 1])
-    error = np.array([1.0, 0.01, 1.0, 1.0, 1.0, 1.0])
+    error = np.array([1.0, 0.01, 0.01, 1.0, 1.0, 1.0])
     settle, present = settle_times(t, np.array([0.0, 0.35]), index, error, np.full(6, 0.05))
     assert settle[0] == pytest.approx(0.2)
     assert math.isnan(settle[1])
+    # a touch that is left again before the next target is no settling
+    error[2] = 1.0
+    settle, _ = settle_times(t, np.array([0.0, 0.35]), index, error, np.full(6, 0.05))
+    assert math.isnan(settle[0])
     assert present.all()
 
 
