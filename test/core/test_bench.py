@@ -41,4 +41,10 @@ def test_bench_pairs_every_controller_with_paper_on_the_same_targets():
     assert go['paired_settle_targets'] <= len(make_scenario('stop_go').times) \
         - by['stop_go', 'paper']['unsettled_targets']
     table = format_table(rows)
-    assert 'pair_vs_paper' in table and len(table.splitlines()) == 2 + len(rows)
+    assert len(table.splitlines()) == 2 + len(rows)
+    header = [c.strip() for c in table.splitlines()[0].strip('|').split('|')]
+    for name in ('settled', 'restr_s', 'median_s', 'ref_s', 'ref_settled', 'ratio'):
+        assert name in header, name
+    ratio = [c.strip() for c in table.splitlines()[2].strip('|').split('|')][
+        header.index('ratio')]
+    assert float(ratio) == pytest.approx(rows[0]['settle_ratio'], abs=0.006)
