@@ -147,6 +147,14 @@ class WheelCommand:
     drive_angle: np.ndarray    # rad, integrated drive-motor angle
     drive_rate: np.ndarray     # rad/s, compensated for offset and coupling
     drive_accel: np.ndarray    # rad/s^2
+    #: s, when this point is due, counted from when the command takes effect
+    time_from_start: float = 0.0
+    #: further points of the same command, ascending in time_from_start (WheelCommands
+    #: whose own ``later`` is empty): followed as joint_trajectory_controller follows a
+    #: multi-point trajectory; empty for a one-point command
+    later: tuple = ()
+    #: whether the points' accelerations were given (quintic between points) or not (cubic)
+    with_accel: bool = True
 
     @classmethod
     def rest(cls, steer_angle, drive_angle=None) -> 'WheelCommand':

@@ -7,8 +7,15 @@ reference angle (reference rate as feedforward plus ``steer_position_gain`` time
 error); each drive motor tracks its reference rate.  Within one integration step a motor's
 rate changes linearly towards its demand by at most ``max_accel * step`` and never beyond
 the rate limit, so a reference that is itself within the limits is followed exactly and one
-that is not is clipped, never exceeded.  Commands take effect ``delay`` seconds after they
-are given (the paper's 10 ms).  When no command has arrived for ``command_timeout`` seconds
+that is not is clipped, never exceeded.  A command of several points (ascending times from start, as in a
+trajectory_msgs/JointTrajectory) is followed as ros2_controllers' joint_trajectory_controller
+follows one: between two points each motor's reference is the cubic through their positions
+and rates (the quintic through positions, rates and accelerations when those are given),
+from the last point on it is that point's segment as above, and a first point due later than
+the command takes effect is reached by the same interpolation from the reference in force
+then (the controller's interpolation from its desired state).  A new command replaces the
+points of an older one that are not yet due.  Commands take effect ``delay`` seconds after
+they are given (the paper's 10 ms).  When no command has arrived for ``command_timeout`` seconds
 the motors brake to rest within their limits.
 
 The motors are integrated one by one with plain floats: at 2N = 8 motors numpy's per-call
@@ -98,6 +105,9 @@ class WheelModulePlant:
 
     def command(self, cmd: WheelCommand) -> None:
         """Give a command now; it takes effect ``delay`` seconds later."""
+        if cmd.later:
+            self.command_points([cmd, *cmd.later], cmd.with_accel)
+            return
         self.command_values(_floats(cmd.steer_angle), _floats(cmd.steer_rate),
                             _floats(cmd.steer_accel), _floats(cmd.drive_angle),
                             _floats(cmd.drive_rate), _floats(cmd.drive_accel))
@@ -111,8 +121,75 @@ class WheelModulePlant:
         segment = (angle, rate, accel)
         if not all(map(math.isfinite, angle + rate + accel)):
             raise ValueError('wheel command with non-finite values')
-        self._pending.append((self.time + self.config.delay, segment))
+        self._queue(self.time + self.config.delay, segment)
         self._last_command_time = self.time
+
+    def _queue(self, due: float, segment) -> None:
+        """Queue a segment due at ``due``, dropping queued ones not due before it."""
+        pending = self._pending
+        while pending and pending[-1][0] >= due - 1e-12:
+            pending.pop()
+        pending.append((due, segment))
+
+    def command_points(self, points, with_accel: bool = True) -> None:
+        """Give a command of several points now (WheelCommands with ``time_from_start``).
+
+        Point ``k`` is due ``delay + time_from_start`` seconds from now; between points each
+        motor follows the quintic through both points' angles, rates and accelerations
+        (``with_accel``) or the cubic through their angles and rates, from the last point on
+        that point's segment.
+        """
+        rows = []
+        for cmd in points:
+            angle = [*_floats(cmd.steer_angle), *_floats(cmd.drive_angle)]
+            rate = [*_floats(cmd.steer_rate), *_floats(cmd.drive_rate)]
+            accel = ([*_floats(cmd.steer_accel), *_floats(cmd.drive_accel)] if with_accel
+                     else [0.0] * len(angle))
+            tfs = float(cmd.time_from_start)
+            if not all(map(math.isfinite, angle + rate + accel + [tfs])):
+                raise ValueError('wheel command with non-finite values')
+            if len(angle) != 2 * self.n:
+                raise ValueError(f'wheel command needs {self.n} values per joint group')
+            if rows and not tfs > rows[-1][0]:
+                raise ValueError('wheel command points must ascend in time_from_start')
+            rows.append((tfs, angle, rate, accel))
+        if not rows:
+            raise ValueError('wheel command without points')
+        start = self.time + self.config.delay
+        if rows[0][0] < 0.0:
+            raise ValueError('wheel command point with a negative time_from_start')
+        pending = self._pending
+        while pending and pending[-1][0] >= start - 1e-12:      # replaced by these points
+            pending.pop()
+        if rows[0][0] > 1e-12:
+            # reach the first point from the reference in force when the command takes effect
+            before = self._reference_at(start)
+            self._queue(start, _spline(before, rows[0][1:], rows[0][0], with_accel))
+        for (t0, *a), (t1, *b) in zip(rows, rows[1:]):
+            self._queue(start + t0, _spline(a, b, t1 - t0, with_accel))
+        self._queue(start + rows[-1][0], tuple(rows[-1][1:]))
+        self._last_command_time = self.time
+
+    def _reference_at(self, time: float) -> tuple:
+        """Return the motors' reference (angle, rate, accel lists) at ``time`` (s).
+
+        From the segment in force then (queued or active); the current motor states, at rest
+        in acceleration, when no segment is.
+        """
+        segment, since = self._active, self._active_since
+        for due, queued in self._pending:
+            if due <= time + 1e-12:
+                segment, since = queued, due
+        if segment is None:
+            return list(self._position), list(self._rate), [0.0] * (2 * self.n)
+        tau = time - since
+        if len(segment) == 2:
+            coeffs = segment[1]
+            return ([_poly(c, tau) for c in coeffs], [_poly_rate(c, tau) for c in coeffs],
+                    [_poly_accel(c, tau) for c in coeffs])
+        angle, rate, accel = segment
+        return ([p + (r + 0.5 * a * tau) * tau for p, r, a in zip(angle, rate, accel)],
+                [r + a * tau for r, a in zip(rate, accel)], list(accel))
 
     def advance(self, duration: float) -> WheelState:
         """Integrate ``duration`` seconds and return the wheel states at the end."""
@@ -233,6 +310,33 @@ class WheelModulePlant:
                             p += 0.5 * (r0 + r1) * h
                             r0 = r1
                         continue
+                    if len(segment) == 2:       # ('poly', coefficients per motor)
+                        c = segment[1][i]
+                        for step in steps:
+                            h, reach, nreach, j = step[0], step[-3], step[-2], step[-1]
+                            tau1 = step[2] if steering else step[1]
+                            demand = _poly_rate(c, tau1)
+                            if steering:
+                                demand += gain * (_poly(c, step[1]) - p)
+                            if demand > limit:
+                                demand = limit
+                                clipped[j] = True
+                            elif demand < nlimit:
+                                demand = nlimit
+                                clipped[j] = True
+                            change = demand - r0
+                            if change > reach:
+                                if change > reach * tol:
+                                    clipped[j] = True
+                                change = reach
+                            elif change < nreach:
+                                if change < nreach * tol:
+                                    clipped[j] = True
+                                change = nreach
+                            r1 = r0 + change
+                            p += 0.5 * (r0 + r1) * h
+                            r0 = r1
+                        continue
                     ref_angle, ref_rate, ref_accel = segment
                     rr, ra = ref_rate[i], ref_accel[i]
                     if steering:        # track the reference angle
@@ -292,3 +396,53 @@ def _floats(values) -> list:
     if type(values) is np.ndarray and values.dtype is _F64 and values.ndim == 1:
         return values.tolist()
     return np.asarray(values, dtype=float).ravel().tolist()
+
+
+def _spline(a, b, duration: float, with_accel: bool) -> tuple:
+    """Return the ('poly', coefficients) segment from point ``a`` to point ``b``.
+
+    ``a`` and ``b`` are (angle, rate, accel) lists over the motors; per motor the
+    coefficients (lowest power first, tau from ``a``) of the quintic matching angle, rate
+    and acceleration at both ends, or of the cubic matching angle and rate
+    (joint_trajectory_controller's spline interpolation).
+    """
+    t = duration
+    coeffs = []
+    for p0, v0, a0, p1, v1, a1 in zip(*a, *b):
+        d = p1 - p0
+        if with_accel:
+            coeffs.append((p0, v0, 0.5 * a0,
+                           (20.0 * d - (8.0 * v1 + 12.0 * v0) * t - (3.0 * a0 - a1) * t * t)
+                           / (2.0 * t ** 3),
+                           (-30.0 * d + (14.0 * v1 + 16.0 * v0) * t + (3.0 * a0 - 2.0 * a1)
+                            * t * t) / (2.0 * t ** 4),
+                           (12.0 * d - 6.0 * (v1 + v0) * t - (a0 - a1) * t * t)
+                           / (2.0 * t ** 5)))
+        else:
+            coeffs.append((p0, v0, (3.0 * d - (2.0 * v0 + v1) * t) / (t * t),
+                           (-2.0 * d + (v0 + v1) * t) / t ** 3))
+    return ('poly', coeffs)
+
+
+def _poly(c, t: float) -> float:
+    """Return the polynomial of coefficients ``c`` (lowest power first) at ``t``."""
+    value = 0.0
+    for coefficient in reversed(c):
+        value = value * t + coefficient
+    return value
+
+
+def _poly_rate(c, t: float) -> float:
+    """Return the polynomial's first derivative at ``t``."""
+    value = 0.0
+    for k in range(len(c) - 1, 0, -1):
+        value = value * t + k * c[k]
+    return value
+
+
+def _poly_accel(c, t: float) -> float:
+    """Return the polynomial's second derivative at ``t``."""
+    value = 0.0
+    for k in range(len(c) - 1, 1, -1):
+        value = value * t + k * (k - 1) * c[k]
+    return value
