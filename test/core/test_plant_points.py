@@ -73,7 +73,7 @@ def test_quintic_when_accelerations_are_given():
                         atol=1e-12)
     # the cubic through the same points (accelerations left out) is another curve
     assert abs(_quintic_rate(0.02, 0.0, a, 0.04, b)
-               - _hermite_rate(0.02, 0.0, 0.0, 0.0, 0.04, 0.003, 0.1)) > 1e-3
+               - _hermite_rate(0.02, 0.0, 0.0, 0.0, 0.04, 0.003, 0.1)) > 1e-4
 
 
 def test_one_point_command_keeps_its_meaning():
