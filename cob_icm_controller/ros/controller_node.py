@@ -546,7 +546,12 @@ class IcmControllerNode(Node):
     def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
         layout = self._trajectory_layout
         sec, nanosec = divmod(int(now_ns), 1_000_000_000)
-        if layout is not None and -2**31 <= sec < 2**31:
+        if cmd.later:                   # several points: a message of its own
+            msg = JointTrajectory(joint_names=self._trajectory_msg.joint_names,
+                                  points=convert.trajectory_points(cmd))
+            msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
+            self.wheel_commands_pub.publish(msg)
+        elif layout is not None and -2**31 <= sec < 2**31:
             buf, stamp_at, values, at = layout
             _STAMP.pack_into(buf, stamp_at, sec, nanosec)
             pack_into = values.pack_into

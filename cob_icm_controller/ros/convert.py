@@ -13,14 +13,14 @@ import math
 import struct
 from typing import Sequence
 
-from builtin_interfaces.msg import Time
+from builtin_interfaces.msg import Duration, Time
 from geometry_msgs.msg import Twist, Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from trajectory_msgs.msg import JointTrajectory
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..core.base import WheelCommand, WheelState
 
@@ -134,9 +134,11 @@ def _values(values: Sequence[float], count: int, field: str, what: str,
 
 def wheel_command(msg: JointTrajectory, steer_joints: Sequence[str],
                   drive_joints: Sequence[str]) -> WheelCommand:
-    """Return the WheelCommand of a wheel_commands trajectory (its first point), by joint name.
+    """Return the WheelCommand of a wheel_commands trajectory, by joint name.
 
-    Extra joints are ignored; missing or repeated joints, wrong lengths and non-finite values
+    The first point is the command, the others (ascending in time_from_start) its ``later``
+    points; ``with_accel`` tells whether every point gave accelerations.  Extra joints are
+    ignored; missing or repeated joints, wrong lengths and non-finite values
     raise MessageError.  Accelerations may be left empty (taken as zero).
     """
     what = 'wheel_commands'
@@ -144,16 +146,41 @@ def wheel_command(msg: JointTrajectory, steer_joints: Sequence[str],
         raise MessageError(f'{what}: trajectory has no point')
     names = list(msg.joint_names)
     index = _order(names, steer_joints, drive_joints, what)
-    point = msg.points[0]
     count = len(names)
-    positions = _values(point.positions, count, 'positions', what)[index]
-    velocities = _values(point.velocities, count, 'velocities', what)[index]
-    accel = _values(point.accelerations, count, 'accelerations', what, required=False)
-    accel = np.zeros(len(index)) if accel is None else accel[index]
     n = len(steer_joints)
-    return WheelCommand(steer_angle=positions[:n], steer_rate=velocities[:n],
-                        steer_accel=accel[:n], drive_angle=positions[n:],
-                        drive_rate=velocities[n:], drive_accel=accel[n:])
+    commands = []
+    with_accel = True
+    for point in msg.points:
+        positions = _values(point.positions, count, 'positions', what)[index]
+        velocities = _values(point.velocities, count, 'velocities', what)[index]
+        accel = _values(point.accelerations, count, 'accelerations', what, required=False)
+        with_accel = with_accel and accel is not None
+        accel = np.zeros(len(index)) if accel is None else accel[index]
+        tfs = point.time_from_start.sec + 1e-9 * point.time_from_start.nanosec
+        if commands and not tfs > commands[-1].time_from_start:
+            raise MessageError(f'{what}: points must ascend in time_from_start')
+        commands.append(WheelCommand(steer_angle=positions[:n], steer_rate=velocities[:n],
+                                     steer_accel=accel[:n], drive_angle=positions[n:],
+                                     drive_rate=velocities[n:], drive_accel=accel[n:],
+                                     time_from_start=tfs))
+    first = commands[0]
+    first.later, first.with_accel = tuple(commands[1:]), with_accel
+    return first
+
+
+def trajectory_points(cmd: WheelCommand) -> list:
+    """Return a command and its ``later`` points as JointTrajectoryPoints (steer, then drive)."""
+    points = []
+    for c in (cmd, *cmd.later):
+        sec = math.floor(c.time_from_start)
+        points.append(JointTrajectoryPoint(
+            positions=[*c.steer_angle.tolist(), *c.drive_angle.tolist()],
+            velocities=[*c.steer_rate.tolist(), *c.drive_rate.tolist()],
+            accelerations=([*c.steer_accel.tolist(), *c.drive_accel.tolist()]
+                           if cmd.with_accel else []),
+            time_from_start=Duration(sec=sec, nanosec=min(
+                round((c.time_from_start - sec) * 1e9), 999_999_999))))
+    return points
 
 
 # -------------------------------------------------------------------- joint states
