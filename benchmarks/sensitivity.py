@@ -1,0 +1,150 @@
+"""How much the paper controller's headline numbers depend on the values the paper leaves open.
+
+Run: nice -n 10 ./run python benchmarks/sensitivity.py [--duration S] [--jobs N] [--json FILE]
+
+The paper gives k_p, eta, r_0, a, b but not the friction k_nu, the scale d_max nor the speed
+rho of its random targets.  This runs the paper controller on the 2 h random run (Care-O-bot 3,
+a new target every 0.5 s) for every k_nu in {3, 4, 5, 6}, d_max in {0.5, 1, 2} m and rho in
+{0.5, 1} m/s, five seeds each, and prints one markdown row per setting with mean ± spread
+(half the range over the seeds) of:
+
+- ``max_all``/``p99_all``: max and 99th percentile of |commanded steering rate| over all
+  wheel samples (rad/s);
+- ``max_worst``/``p99_worst``: the same over the worst wheel of each cycle (rad/s);
+- ``min_r_IS``: the closest the controller's own ICM came to a singular point, in ellipse
+  units (eq 17: 1 is the ellipse's edge, r_0 = 1.4 where repulsion starts);
+- ``min_icm_d``: the closest the measured ICM came to a steering axis (m), from the wheel
+  states (``min_icm_wheel_distance``);
+- the settle metrics ``settled_fraction``, ``restricted_settle_time``, ``settle_ratio`` when
+  the core computes them.
+"""
+
+from __future__ import annotations
+
+import argparse
+from concurrent.futures import ProcessPoolExecutor, as_completed
+import dataclasses
+import itertools
+import json
+import sys
+import time
+
+import numpy as np
+
+from cob_icm_controller.core.config import load_all
+from cob_icm_controller.core.potential import ellipsoidal_distance
+from cob_icm_controller.core.scenarios import make_scenario
+from cob_icm_controller.core.sim import simulate
+
+K_NU = (3.0, 4.0, 5.0, 6.0)
+D_MAX = (0.5, 1.0, 2.0)
+RHO = (0.5, 1.0)
+SEEDS = (1, 2, 3, 4, 5)
+SETTLE = ('settled_fraction', 'restricted_settle_time', 'settle_ratio')
+COLUMNS = ('max_all', 'p99_all', 'max_worst', 'p99_worst', 'min_r_IS', 'min_icm_d')
+
+
+def run_metrics(result) -> dict:
+    """Return the study's quantities of one :func:`simulate` result."""
+    log = result.log
+    rates = np.abs(log.steer_rate_cmd)
+    worst = rates.max(axis=1)
+    gains = result.controller_config.gains
+    r_is = ellipsoidal_distance(log.icm[:, 1:], result.model.singular_points(),
+                                gains.a, gains.b)
+    m = result.metrics
+    row = {'max_all': float(rates.max()), 'p99_all': float(np.percentile(rates, 99)),
+           'max_worst': float(worst.max()), 'p99_worst': float(np.percentile(worst, 99)),
+           'min_r_IS': float(r_is.min()),
+           'min_icm_d': (float(m['min_icm_wheel_distance'])
+                         if m.get('min_icm_wheel_distance') is not None else float('nan'))}
+    for name in SETTLE:
+        if name in m:
+            row[name] = float('nan') if m[name] is None else float(m[name])
+    return row
+
+
+def configs(k_nu: float, d_max: float):
+    """Return (base, controller, plant) of Care-O-bot 3 with k_nu and d_max replaced."""
+    base, cc, pc, _ = load_all('cob3')
+    base = dataclasses.replace(base, d_max=d_max)
+    cc = dataclasses.replace(cc, gains=dataclasses.replace(cc.gains, k_nu=k_nu))
+    return base, cc, pc
+
+
+def job(args):
+    """Simulate one (k_nu, d_max, rho, seed, duration); return its key and quantities."""
+    k_nu, d_max, rho, seed, duration = args
+    base, cc, pc = configs(k_nu, d_max)
+    scenario = make_scenario('random', duration, seed)
+    scenario.targets[:, 0] = rho
+    result = simulate(scenario, 'paper', base=base, controller_config=cc, plant_config=pc)
+    return (k_nu, d_max, rho, seed), run_metrics(result)
+
+
+def summarise(rows: dict) -> list[dict]:
+    """Group per-seed rows by (k_nu, d_max, rho): mean and half-range of every quantity."""
+    groups: dict = {}
+    for (k_nu, d_max, rho, seed), row in rows.items():
+        groups.setdefault((k_nu, d_max, rho), []).append(row)
+    table = []
+    for key in sorted(groups):
+        runs = groups[key]
+        entry = {'k_nu': key[0], 'd_max': key[1], 'rho': key[2], 'seeds': len(runs)}
+        for name in runs[0]:
+            values = np.array([r[name] for r in runs], dtype=float)
+            values = values[np.isfinite(values)]
+            entry[name] = ((float(values.mean()), float(np.ptp(values) / 2))
+                           if values.size else (float('nan'), float('nan')))
+        table.append(entry)
+    return table
+
+
+def markdown(table: list[dict]) -> str:
+    """Return the summary as a markdown table, mean ± half-range."""
+    names = list(COLUMNS) + [n for n in SETTLE if table and n in table[0]]
+    lines = ['| k_nu | d_max m | rho m/s | ' + ' | '.join(names) + ' |',
+             '|---|---|---|' + '---|' * len(names)]
+    for e in table:
+        cells = []
+        for n in names:
+            mean, spread = e[n]
+            digits = 3 if n in ('min_icm_d', 'min_r_IS', 'settled_fraction', 'settle_ratio') \
+                else 2
+            cells.append(f'{mean:.{digits}f} ± {spread:.{digits}f}')
+        lines.append(f'| {e["k_nu"]:g} | {e["d_max"]:g} | {e["rho"]:g} | '
+                     + ' | '.join(cells) + ' |')
+    return '\n'.join(lines)
+
+
+def main() -> int:
+    """Run the grid in parallel and print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--duration', type=float, default=7200.0, help='s per run')
+    parser.add_argument('--jobs', type=int, default=2, help='parallel runs (default 2)')
+    parser.add_argument('--seeds', type=int, default=len(SEEDS), help='seeds per setting')
+    parser.add_argument('--json', metavar='FILE', help='also write every run as JSON')
+    args = parser.parse_args()
+    grid = [(k, d, r, s, args.duration) for k, d, r, s in
+            itertools.product(K_NU, D_MAX, RHO, SEEDS[:args.seeds])]
+    rows = {}
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(args.jobs) as ex:
+        futures = [ex.submit(job, g) for g in grid]
+        for n, future in enumerate(as_completed(futures), 1):
+            key, row = future.result()
+            rows[key] = row
+            print(f'sensitivity: {n} of {len(grid)} runs, {time.perf_counter() - t0:.0f} s '
+                  f'wall (k_nu {key[0]:g}, d_max {key[1]:g}, rho {key[2]:g}, seed {key[3]}: '
+                  f'max {row["max_all"]:.2f} rad/s, min r_IS {row["min_r_IS"]:.3f})',
+                  file=sys.stderr, flush=True)
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as f:
+            json.dump([{'k_nu': k[0], 'd_max': k[1], 'rho': k[2], 'seed': k[3], **v}
+                       for k, v in sorted(rows.items())], f, indent=1)
+    print(markdown(summarise(rows)))
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
