@@ -286,7 +286,7 @@ def _replay_check(args: Any) -> int:
 @_user_errors
 def cmd_plot(args: Any) -> int:
     """Write the paper's figures of a recorded run."""
-    from .runlog import plot_bag
+    from ..plots.bag import plot_bag
     bag = Path(args.bag)
     out = Path(args.output)
     if out.exists() and not out.is_dir():

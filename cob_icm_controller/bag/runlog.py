@@ -7,8 +7,7 @@ them (``/wheel_commands``, ``/robot/wheel_commands``, ...).  Joint-indexed messa
 mapped by joint name onto the base's steer then drive joints.  Times are header stamps
 (the log times for a topic whose stamps are all zero).
 
-:func:`plot_bag` draws the paper's figures of a recorded run with
-:func:`cob_icm_controller.plots.plot_run`.
+The paper's figures of such a run are drawn by :func:`cob_icm_controller.plots.bag.plot_bag`.
 """
 
 from __future__ import annotations
@@ -24,7 +23,7 @@ import numpy as np
 from .reader import BagReader
 from .schema import BagError
 
-__all__ = ['JointSeries', 'RecordedRun', 'Series', 'load_run', 'plot_bag']
+__all__ = ['JointSeries', 'RecordedRun', 'Series', 'hold', 'load_run']
 
 VECTOR3_STAMPED = 'geometry_msgs/msg/Vector3Stamped'
 JOINT_TRAJECTORY = 'trajectory_msgs/msg/JointTrajectory'
@@ -228,53 +227,9 @@ def load_run(path: str | os.PathLike[str], joints: Sequence[str], *,
     return run
 
 
-def _hold(stamps: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
+def hold(stamps: np.ndarray, values: np.ndarray, t: np.ndarray) -> np.ndarray:
     """Return the latest value at or before each time of ``t`` (the first one before it)."""
     order = np.argsort(stamps, kind='stable')
     stamps, values = stamps[order], values[order]
     index = np.searchsorted(stamps, t, side='right') - 1
     return values[np.clip(index, 0, len(stamps) - 1)]
-
-
-def plot_bag(path: str | os.PathLike[str], out_dir: str | os.PathLike[str], *,
-             config: str | os.PathLike[str] | None = None,
-             namespace: str | None = None) -> list[Path]:
-    """Write the paper's figures of a recorded run into ``out_dir``; return the files.
-
-    Needs ``icm_state``, ``icm_target`` and ``wheel_commands`` (the steer joints' velocities
-    are the commanded steering rates); ``joint_states`` adds the measured ICM
-    (:func:`cob_icm_controller.plots.actual_icm`).  All are sampled at the ``icm_state``
-    stamps (the controller cycles), each topic holding its latest value.
-    """
-    from ..core.base import BaseModel
-    from ..core.config import load_all
-    base, ctrl_cfg, _, _ = load_all(config)
-    joints = list(base.steer_joints) + list(base.drive_joints)
-    run = load_run(path, joints, namespace=namespace,
-                   want=('icm_state', 'icm_target', 'wheel_commands', 'joint_states'))
-    ns = run.namespace
-    missing = [f'{ns}/{name}' for name in ('icm_state', 'icm_target', 'wheel_commands')
-               if getattr(run, name) is None or len(getattr(run, name).stamp_ns) == 0]
-    if missing:
-        raise BagError(f"bag '{path}' has no messages on {', '.join(missing)}: "
-                       'not a recorded controller run')
-    n = base.n_wheels
-    state, target, commands = run.icm_state, run.icm_target, run.wheel_commands
-    order = np.argsort(state.stamp_ns, kind='stable')
-    t_ns = state.stamp_ns[order]
-    icm = state.values[order]
-    t = (t_ns - t_ns[0]) * 1e-9
-    target_values = _hold(target.stamp_ns, target.values, t_ns)
-    steer_rate = _hold(commands.stamp_ns, commands.velocity[:, :n], t_ns)
-    model = BaseModel(base)
-    actual = None
-    joints_run = run.joint_states
-    if joints_run is not None and len(joints_run.stamp_ns):
-        from ..plots import actual_icm
-        position = _hold(joints_run.stamp_ns, joints_run.position, t_ns)
-        velocity = _hold(joints_run.stamp_ns, joints_run.velocity, t_ns)
-        actual = actual_icm(model, position[:, :n], velocity[:, :n], velocity[:, n:])
-    from ..plots import plot_run
-    return plot_run(out_dir, model, ctrl_cfg.gains, t=t, target=target_values, icm=icm,
-                    steer_rate_cmd=steer_rate, actual=actual,
-                    title=f'({Path(os.fspath(path)).name})')
