@@ -260,6 +260,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     from .bag.commands import add_parsers
     add_parsers(sub)
+    from .plots.report import add_parser as add_report_parser
+    add_report_parser(sub)
     return parser
 
 
