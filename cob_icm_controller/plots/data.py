@@ -221,13 +221,16 @@ def cartesian_to_plane(x, y, d_max: float, turn: float = 1.0):
 def run_arrays_from_icm(t, icm, target, gains: PotentialGains):
     """Return (error, force, velocity) (K, 2) of a recorded run from its ICM and targets.
 
-    Error: the wrapped target minus ICM; velocity: the ICM's rate between cycles; force:
-    virtual mass times the rate's change, i.e. the net force that moved the ICM.
+    ``icm[k]`` is the ICM a cycle ends with (as ``icm_state`` is published), so the error
+    cycle k acts on is ``target[k]`` minus the ICM it started from, ``icm[k - 1]`` (phi
+    wrapped); velocity: the ICM's rate over the cycle; force: virtual mass times the
+    rate's change, the net force that moved the ICM.
     """
     t = np.asarray(t, dtype=float)
     icm = np.asarray(icm, dtype=float)
     target = np.asarray(target, dtype=float)
-    error = np.column_stack([diff(target[:, 1], icm[:, 1]), target[:, 2] - icm[:, 2]])
+    before = np.vstack([icm[:1], icm[:-1]])
+    error = np.column_stack([diff(target[:, 1], before[:, 1]), target[:, 2] - before[:, 2]])
     velocity = np.zeros((t.size, 2))
     force = np.zeros((t.size, 2))
     if t.size > 1:

@@ -165,6 +165,9 @@ def _sim_section(result, out: Path, measured: bool) -> dict:
             'metrics': {**quantities, **result.metrics}}
 
 
+_WHICH = {'icm': 'controller ICM', 'measured': 'measured ICM'}
+
+
 def _comparison(results, out: Path) -> list[Path]:
     """Write the side-by-side figures of several sim results of one scenario."""
     import matplotlib.pyplot as plt
@@ -185,23 +188,23 @@ def _comparison(results, out: Path) -> list[Path]:
         for ax, r, a in zip(axes[0], results, runs):
             key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
             F.draw_fig8a(ax, r.model, r.controller_config.gains, a, path_key=key)
-            ax.set_title(f'{r.metrics["controller"]} ({key} ICM)')
-        fig.suptitle(f'Fig. 8a side by side — {results[0].scenario.name}')
+            ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}')
+        fig.suptitle(f'Fig. 8a side by side — {results[0].scenario.name}', y=1.06)
         files.append(F._save(fig, out / 'fig8a_compare.png'))
         return files
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.6), squeeze=False)
     for ax, r, a in zip(axes[0], results, runs):
         key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
         count = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key])
-        ax.set_title(f'{r.metrics["controller"]} ({key} ICM, {count} cycles)')
-    fig.suptitle(f'Fig. 9a side by side — {results[0].scenario.name}')
+        ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}, {count} cycles')
+    fig.suptitle(f'Fig. 9a side by side — {results[0].scenario.name}', y=1.06)
     files.append(F._save(fig, out / 'fig9a_compare.png'))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.4), squeeze=False, sharey=True)
     for ax, r, a in zip(axes[0], results, runs):
         F.draw_fig9b(ax, r.model, a['steer_rate_cmd'])
         ax.set_title(r.metrics['controller'])
     axes[0][0].legend(fontsize=7, loc='upper right')
-    fig.suptitle(f'Fig. 9b side by side — {results[0].scenario.name}')
+    fig.suptitle(f'Fig. 9b side by side — {results[0].scenario.name}', y=1.06)
     files.append(F._save(fig, out / 'fig9b_compare.png'))
     return files
 

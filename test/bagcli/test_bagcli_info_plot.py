@@ -78,9 +78,10 @@ def test_plot_writes_the_papers_figures(sim_bag, tmp_path, capsys):
     assert main(['plot', str(path), '-o', str(out)]) == 0
     printed = capsys.readouterr().out.split()
     names = sorted(Path(p).name for p in printed)
-    assert names == sorted(['fig7b_potential.png', 'fig8a_icm_path.png', 'fig8b_setpoints.png',
-                            'steer_rates.png', 'fig9a_icm_configurations.png',
-                            'fig9b_steer_rate_histogram.png'])
+    # a 4 s run: the field (Fig. 7) and the Fig. 8 set, no Fig. 9
+    assert names == sorted(['fig7a_potential_cartesian.png', 'fig7b_potential_plane.png',
+                            'fig8a_icm_path.png', 'fig8b_setpoints.png',
+                            'fig8c_error_force_velocity.png', 'steer_rates.png'])
     for p in printed:
         data = Path(p).read_bytes()
         assert data[:8] == b'\x89PNG\r\n\x1a\n' and len(data) > 5000
