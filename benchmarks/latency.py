@@ -1,6 +1,6 @@
 """End-to-end latency Twist -> wheel_commands of icm_controller, and its timer jitter.
 
-Run: cd /work/main && ./run python benchmarks/latency.py [--steps-20 N] [--steps-200 N]
+Run: ./run python benchmarks/latency.py [--steps-20 N] [--steps-200 N]
 [--executor events|single]
 
 Everything runs in one process on an executor of the kind ``run_main`` uses (rclpy's

@@ -1,6 +1,6 @@
 """Highest control rate icm_controller sustains, and its CPU share at 20 Hz.
 
-Run: cd /work/main && ./run python benchmarks/max_rate.py [--window S] [--rates 50,100,...]
+Run: ./run python benchmarks/max_rate.py [--window S] [--rates 50,100,...]
 [--executor events|single] [--cpu-window S] [--parts 1,2,3] [--repeat N]
 
 ``--parts`` picks the parts to run (default all three); ``--repeat`` runs part 2 N times

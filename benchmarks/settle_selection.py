@@ -1,8 +1,8 @@
 """How ``mean_settle_time`` answers a faster controller: the same controller at other speeds.
 
-Run: cd /work/main && ./run python benchmarks/settle_selection.py [--duration S] [--jobs N]
+Run: ./run python benchmarks/settle_selection.py [--duration S] [--jobs N]
 
-``mean_settle_time`` (CONTRACT section 5) averages over the targets that settled before the
+``mean_settle_time`` averages over the targets that settled before the
 next one came.  On the 0.5 s random run most targets cannot settle in time, so the figure is
 a mean over a selection, and the selection grows with the controller's speed.  This runs
 ``paper`` and ``sphere`` with every speed gain scaled by a factor f (paper: k_p by f^2, k_nu
