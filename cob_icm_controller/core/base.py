@@ -363,6 +363,24 @@ class BaseModel:
                   + abs(self.d_w) * np.abs(np.sin(np.asarray(theta)))[..., None] / self.d_max)
         return self.config.max_drive_rate * self.r / np.max(demand, axis=-1)
 
+    def axis_direction_lists(self, phi: float, theta: float) -> tuple[list, list]:
+        """Return :meth:`axis_direction` of one ICM as two lists ``(ux, uy)``, bit for bit."""
+        ct = math.cos(theta)
+        c_x, c_y, sd = ct * math.cos(phi), ct * math.sin(phi), math.sin(theta) / self.d_max
+        xs, ys = self.geometry_lists()
+        return [c_x - sd * y for y in ys], [c_y + sd * x for x in xs]
+
+    def max_rho_value(self, phi: float, theta: float) -> float:
+        """Return :meth:`max_rho` of one ICM as a float, the same to the last bit.
+
+        The axis speeds go through np.hypot as in :meth:`max_rho` (math.hypot can differ
+        in the last bit); the rest is the same arithmetic on floats.
+        """
+        ux, uy = self.axis_direction_lists(phi, theta)
+        extra = abs(self.d_w) * abs(math.sin(theta)) / self.d_max
+        demand = max(speed + extra for speed in np.hypot(ux, uy).tolist())
+        return self.config.max_drive_rate * self.r / demand
+
     def fit_icm(self, steer_angle) -> tuple[float, float, float]:
         """Return the (phi, theta) whose steering angles best match ``steer_angle`` mod pi.
 

@@ -76,6 +76,12 @@ def test_scalar_steering_equals_numpy(phi, theta, phi_dot, theta_dot, layout):
 @given(st.floats(-1.0, 5.0), angle, theta_value, layouts)
 def test_scalar_target_limit_equals_numpy(rho, phi, theta, layout):
     model = BaseModel(LAYOUTS[layout])
+    ux, uy = model.axis_direction_lists(phi, theta)
+    u = model.axis_direction(phi, theta)
+    _same(ux, u[..., 0])
+    _same(uy, u[..., 1])
+    assert model.max_rho_value(phi, theta) == pytest.approx(float(model.max_rho(phi, theta)),
+                                                            rel=1e-12)
     ctrl = make_controller('paper', model, ControllerConfig(), 0.05)
     target = [rho, phi, theta]
     _same(ctrl.limited_target(target), limit_targets(model, np.array(target)))

@@ -135,9 +135,9 @@ class Controller:
         key = (float(target[0]), float(target[1]), float(target[2]))
         if key != self._target_key:
             self._target_key = key
-            # limit_targets for one target
+            # limit_targets for one target, on floats (the same to the last bit)
             rho, phi, theta = key
-            rho_max = self._target_rho_max = float(self.model.max_rho(phi, theta))
+            rho_max = self._target_rho_max = self.model.max_rho_value(phi, theta)
             self._target_limited = np.array([min(max(rho, 0.0), rho_max), phi, theta])
         return self._target_limited
 

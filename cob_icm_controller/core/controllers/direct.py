@@ -37,9 +37,8 @@ class DirectController(FastPathMixin, Controller):
         if self._cache_target[0] is not limited:
             values = limited.tolist()
             # limited_target has just worked out max_rho at the target's (phi, theta)
-            u = model.axis_direction(values[1], values[2])
             self._cache_target = (limited, values, self._target_rho_max,
-                                  (u[:, 0].tolist(), u[:, 1].tolist()))
+                                  model.axis_direction_lists(values[1], values[2]))
         _, (rho_d, phi_d, theta_d), rho_max, (ux, uy) = self._cache_target
         rho = self.rho_control.step(rho_d, dt, rho_max)
         self.phi, self.theta = phi_d, theta_d
