@@ -51,20 +51,19 @@ import time
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='cob_icm_bench_roslog_'))
 
+from geometry_msgs.msg import Twist  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.node import Node  # noqa: E402
-from geometry_msgs.msg import Twist  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros import convert  # noqa: E402
 from cob_icm_controller.ros.controller_node import IcmControllerNode  # noqa: E402
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode  # noqa: E402
-from cob_icm_controller.ros.runtime import (  # noqa: E402
-    EXECUTORS, QOS, executor_kind, make_executor)
+from cob_icm_controller.ros.runtime import EXECUTORS, QOS, executor_kind, make_executor  # noqa: E402
 
 CONFIG = Path(__file__).resolve().parents[1] / 'config' / 'cob3.yaml'
 SPEEDS = (0.30, 0.35)           # m/s, alternating step targets
@@ -233,7 +232,7 @@ def idle_floor(context, kind: str, hops: int, rng) -> np.ndarray:
 
 
 def run_rate(context, kind: str, rate_hz: float, steps: int, rng) -> dict:
-    """Controller + fake base + probe at ``rate_hz``; return the probe's measurements."""
+    """Run controller, fake base and probe at ``rate_hz``; return the probe's measurements."""
     executor = make_executor(context, kind)
     ctrl = IcmControllerNode(context=context, overrides={
         **load_params(CONFIG, 'icm_controller'), 'rate_hz': float(rate_hz)})
@@ -282,6 +281,7 @@ def run_rate(context, kind: str, rate_hz: float, steps: int, rng) -> dict:
 
 
 def ms(values_ns) -> np.ndarray:
+    """Return nanoseconds as milliseconds."""
     return np.asarray(values_ns, dtype=float) * 1e-6
 
 

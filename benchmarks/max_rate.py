@@ -58,8 +58,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros.controller_node import IcmControllerNode  # noqa: E402
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode  # noqa: E402
-from cob_icm_controller.ros.runtime import (  # noqa: E402
-    EXECUTORS, QOS, executor_kind, make_executor)
+from cob_icm_controller.ros.runtime import EXECUTORS, QOS, executor_kind, make_executor  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / 'config' / 'cob3.yaml'
@@ -70,6 +69,7 @@ class TimedController(IcmControllerNode):
     """icm_controller with its cycle callback timed (perf_counter_ns around it)."""
 
     def __init__(self, *args, **kwargs) -> None:
+        """Build the controller node with empty timing lists."""
         self.cycle_start_ns: list[int] = []
         self.cycle_cost_ns: list[int] = []
         self.recording = False
@@ -84,12 +84,14 @@ class TimedController(IcmControllerNode):
 
 
 def spin_for(executor, seconds: float) -> None:
+    """Spin ``executor`` for ``seconds`` of wall time."""
     end = time.monotonic() + seconds
     while time.monotonic() < end:
         executor.spin_once(timeout_sec=min(0.1, max(end - time.monotonic(), 0.0)))
 
 
 def spin_until(executor, condition, timeout: float, what: str) -> None:
+    """Spin ``executor`` until ``condition()`` holds; fail naming ``what`` after ``timeout`` s."""
     deadline = time.monotonic() + timeout
     while not condition():
         if time.monotonic() > deadline:
@@ -131,6 +133,7 @@ class BareLoop(Node):
     """The floor: a bare rclpy timer publishing an empty JointTrajectory to a subscriber."""
 
     def __init__(self, context, rate_hz: float) -> None:
+        """Publish from a timer at ``rate_hz`` and count what the subscriber receives."""
         super().__init__('bare_loop', context=context, start_parameter_services=False)
         self.cycles = 0
         self.received = 0

@@ -27,8 +27,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError
-from .angles import TWO_PI, diff, wrap
-
+from .angles import TWO_PI, wrap
 
 COB3_AXES = ((0.235, 0.185), (-0.235, 0.185), (-0.235, -0.185), (0.235, -0.185))
 COB3_STEER_JOINTS = ('fl_caster_rotation_joint', 'bl_caster_rotation_joint',

@@ -10,7 +10,6 @@ import pytest
 from cob_icm_controller.core.angles import diff
 from cob_icm_controller.core.base import BaseConfig, BaseModel, ConfigError
 from cob_icm_controller.core.icm import icm_to_twist
-
 import numpy_oracles as oracle
 
 MODEL = BaseModel(BaseConfig())

@@ -13,11 +13,14 @@ from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import ControllerConfig, make_controller
 from cob_icm_controller.core.controllers.common import limit_targets
 from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
-from cob_icm_controller.core.potential import (PotentialGains, pairwise_sum, repulsive_force,
-                                               repulsive_force_scalar)
+from cob_icm_controller.core.potential import (
+    PotentialGains,
+    pairwise_sum,
+    repulsive_force,
+    repulsive_force_scalar,
+)
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
-
 import numpy_oracles as oracle
 
 LAYOUTS = {name: load_all(name)[0] for name in ('cob3', 'tri3', 'hex6')}
@@ -124,9 +127,11 @@ targets = st.tuples(st.floats(0.0, 2.0), angle, theta_value)
 @given(state_values, st.lists(targets, min_size=1, max_size=6))
 @settings(max_examples=150, deadline=None)
 def test_paper_step_equals_the_numpy_composition(state, sequence):
-    """step (floats) against the array composition: attractive_force, repulsive_force,
-    icm_steering, steer_angles, icm_drive_rates and Controller._command, over random states
-    and layouts."""
+    """The float step equals the array composition, over random states and layouts.
+
+    The composition: attractive_force, repulsive_force, icm_steering, steer_angles,
+    icm_drive_rates and Controller._command.
+    """
     fast, reference = _random_controllers(*state)
     for target in sequence:
         target = np.array(target)
@@ -190,6 +195,7 @@ class ReferencePlant:
     """The plant integrated the plain way: one step at a time, every motor in turn."""
 
     def __init__(self, base: BaseConfig, config: PlantConfig) -> None:
+        """Start at rest with the plant's own initial state."""
         n = base.n_wheels
         self.n, self.base, self.config = n, base, config
         self.position = [0.0] * (2 * n)
@@ -306,7 +312,7 @@ def test_plant_list_interface_matches_the_arrays():
 
 @pytest.mark.parametrize('controller', ['paper', 'direct'])
 def test_sim_fast_loop_logs_what_the_public_interface_gives(controller):
-    """simulate's list loop against ctrl.step / plant.command / plant.advance row by row."""
+    """Simulate's list loop against ctrl.step / plant.command / plant.advance row by row."""
     scenario = make_scenario('random', 30.0, seed=2)
     log = simulate(scenario, controller).log
     base = BaseConfig()

@@ -20,7 +20,6 @@ from cob_icm_controller.core.controllers import make_controller
 from cob_icm_controller.core.controllers.sphere import LANDING_BLEND, _exp
 from cob_icm_controller.core.plant import WheelModulePlant
 from cob_icm_controller.core.scenarios import make_scenario
-
 import numpy_oracles as oracle
 
 
