@@ -257,22 +257,24 @@ class BaseModel:
         return ux, uy, rate, rho_max
 
     @staticmethod
-    def steer_angles_lists(ux, uy, current) -> tuple[list, list]:
+    def steer_angles_lists(ux, uy, current, speed=None) -> tuple[list, list]:
         """Choose the steering angles for axis velocities ``(ux, uy)`` (eq 9), as two lists.
 
         Of ``psi`` and ``psi + pi`` (drive reversed) the one needing the least steering from
-        ``current`` (N floats, rad, continuous) is taken.  Where an axis does not move the
-        wheel keeps its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for
-        reversed drive.
+        ``current`` (N floats, rad, continuous) is taken.  Where an axis does not move
+        (``speed``, the axis speeds, by default ``hypot(ux, uy)``, at most 1e-9) the wheel
+        keeps its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for reversed
+        drive.
         """
-        pi, two_pi = math.pi, TWO_PI
-        atan2, hypot = math.atan2, math.hypot
+        pi, two_pi, atan2 = math.pi, TWO_PI, math.atan2
+        if speed is None:
+            speed = map(math.hypot, ux, uy)
         angle, sign = [], []
-        for u, v, cur in zip(ux, uy, current):
+        for u, v, cur, sp in zip(ux, uy, current, speed):
             forward = (atan2(v, u) - cur + pi) % two_pi - pi
             backward = forward + pi if forward < 0.0 else forward - pi
             use_back = abs(backward) < abs(forward)
-            if hypot(u, v) > 1e-9:
+            if sp > 1e-9:
                 angle.append(cur + (backward if use_back else forward))
                 sign.append(-1.0 if use_back else 1.0)
             else:

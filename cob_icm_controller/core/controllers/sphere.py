@@ -38,7 +38,6 @@ import math
 
 import numpy as np
 
-from ..angles import TWO_PI
 from ..base import WheelCommand, WheelState
 from .common import FIT_TOLERANCE, Controller, FastPathMixin, align_step
 from .gains import SphereGains
@@ -350,19 +349,7 @@ class SphereController(FastPathMixin, Controller):
         :meth:`BaseModel.steer_angles_lists`, given the axis speeds ``np.hypot(ux, uy)``
         (math.hypot may differ from numpy's in the last bit).
         """
-        pi, atan2 = math.pi, math.atan2
-        angle, sign = [], []
-        for u, v, cur, sp in zip(ux, uy, self._psi, speed):
-            forward = (atan2(v, u) - cur + pi) % TWO_PI - pi
-            backward = forward + pi if forward < 0.0 else forward - pi
-            use_back = abs(backward) < abs(forward)
-            if sp > 1e-9:
-                angle.append(cur + (backward if use_back else forward))
-                sign.append(-1.0 if use_back else 1.0)
-            else:
-                angle.append(cur)
-                sign.append(1.0)
-        return angle, sign
+        return self.model.steer_angles_lists(ux, uy, self._psi, speed)
 
     # --------------------------------------------------------------- guidance
     def _field(self, n, target):
