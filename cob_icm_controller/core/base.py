@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ..errors import ConfigError
-from .angles import TWO_PI, diff, wrap
+from .angles import TWO_PI, wrap
 from .parameters import COB3_AXES, COB3_DRIVE_JOINTS, COB3_STEER_JOINTS  # noqa: F401
 from .parameters import bounds as _bounds, default as _default
 
@@ -261,22 +261,24 @@ class BaseModel:
         return ux, uy, rate, rho_max
 
     @staticmethod
-    def steer_angles_lists(ux, uy, current) -> tuple[list, list]:
+    def steer_angles_lists(ux, uy, current, speed=None) -> tuple[list, list]:
         """Choose the steering angles for axis velocities ``(ux, uy)`` (eq 9), as two lists.
 
         Of ``psi`` and ``psi + pi`` (drive reversed) the one needing the least steering from
-        ``current`` (N floats, rad, continuous) is taken.  Where an axis does not move the
-        wheel keeps its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for
-        reversed drive.
+        ``current`` (N floats, rad, continuous) is taken.  Where an axis does not move
+        (``speed``, the axis speeds, by default ``hypot(ux, uy)``, at most 1e-9) the wheel
+        keeps its current angle.  Returns ``(angle, sign)`` with ``sign`` = -1 for reversed
+        drive.
         """
-        pi, two_pi = math.pi, TWO_PI
-        atan2, hypot = math.atan2, math.hypot
+        pi, two_pi, atan2 = math.pi, TWO_PI, math.atan2
+        if speed is None:
+            speed = map(math.hypot, ux, uy)
         angle, sign = [], []
-        for u, v, cur in zip(ux, uy, current):
+        for u, v, cur, sp in zip(ux, uy, current, speed):
             forward = (atan2(v, u) - cur + pi) % two_pi - pi
             backward = forward + pi if forward < 0.0 else forward - pi
             use_back = abs(backward) < abs(forward)
-            if hypot(u, v) > 1e-9:
+            if sp > 1e-9:
                 angle.append(cur + (backward if use_back else forward))
                 sign.append(-1.0 if use_back else 1.0)
             else:
@@ -365,6 +367,24 @@ class BaseModel:
         demand = (np.hypot(u[..., 0], u[..., 1])
                   + abs(self.d_w) * np.abs(np.sin(np.asarray(theta)))[..., None] / self.d_max)
         return self.config.max_drive_rate * self.r / np.max(demand, axis=-1)
+
+    def axis_direction_lists(self, phi: float, theta: float) -> tuple[list, list]:
+        """Return :meth:`axis_direction` of one ICM as two lists ``(ux, uy)``, bit for bit."""
+        ct = math.cos(theta)
+        c_x, c_y, sd = ct * math.cos(phi), ct * math.sin(phi), math.sin(theta) / self.d_max
+        xs, ys = self.geometry_lists()
+        return [c_x - sd * y for y in ys], [c_y + sd * x for x in xs]
+
+    def max_rho_value(self, phi: float, theta: float) -> float:
+        """Return :meth:`max_rho` of one ICM as a float, the same to the last bit.
+
+        The axis speeds go through np.hypot as in :meth:`max_rho` (math.hypot can differ
+        in the last bit); the rest is the same arithmetic on floats.
+        """
+        ux, uy = self.axis_direction_lists(phi, theta)
+        extra = abs(self.d_w) * abs(math.sin(theta)) / self.d_max
+        demand = max(speed + extra for speed in np.hypot(ux, uy).tolist())
+        return self.config.max_drive_rate * self.r / demand
 
     def fit_icm(self, steer_angle) -> tuple[float, float, float]:
         """Return the (phi, theta) whose steering angles best match ``steer_angle`` mod pi.
