@@ -98,15 +98,15 @@ class _StopSignals:
 
 def _ros_context(ros_args: list[str] | None) -> Any:
     """Return an initialised rclpy Context (never reading sys.argv, no rclpy signal handlers)."""
-    import rclpy
     from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
+    from ..ros.runtime import init_quietly, ros_argument_error
     context = Context()
-    args = ['--ros-args', *ros_args] if ros_args else []
+    # only what follows --ros-args: never the subcommand's own arguments (or sys.argv)
+    args = ['cob-icm', '--ros-args', *ros_args] if ros_args else ['cob-icm']
     try:
-        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        init_quietly(args, context)
     except Exception as err:      # noqa: BLE001 - rcl's argument errors: one line
-        raise _cli_error(f'cannot start ROS: {err}') from None
+        raise _cli_error(f'cannot start ROS: {ros_argument_error(err)}') from None
     return context
 
 

@@ -39,12 +39,15 @@ class Param:
     constraint: str = ''
     low_open: bool = False
 
+    def bounds_text(self) -> str:
+        """Return the accepted range without the unit ('[0.1, 1000.0]', 'paper | sphere')."""
+        if self.low is not None:
+            return f'{"(" if self.low_open else "["}{self.low!r}, {self.high!r}]'
+        return self.constraint
+
     def range_text(self) -> str:
         """Return the accepted range in words ('[0.1, 1000.0] Hz', '(0.0, 10.0] m')."""
-        if self.low is not None:
-            text = f'{"(" if self.low_open else "["}{self.low!r}, {self.high!r}]'
-        else:
-            text = self.constraint
+        text = self.bounds_text()
         return f'{text} {self.unit}'.strip() if text else self.unit
 
     @property
@@ -295,7 +298,7 @@ def markdown() -> str:
         '# Parameters',
         '',
         '<!-- generated from cob_icm_controller/core/parameters.py by '
-        '`cob-icm parameters-doc --write docs/parameters.md`; do not edit by hand -->',
+        '`cob-icm docs --write docs`; do not edit by hand -->',
         '',
         'Every parameter of the nodes, with its ROS type, default, accepted range and unit.',
         'Values come from a ROS 2 parameter file (`--ros-args --params-file '
@@ -318,10 +321,10 @@ def markdown() -> str:
         sections.append((f'{node}{note}', own))
     for title, params in sections:
         lines += ['', f'## {title}', '',
-                  '| name | type | default | range | run time | description |',
-                  '|---|---|---|---|---|---|']
+                  '| name | type | default | unit | range | run time | description |',
+                  '|---|---|---|---|---|---|---|']
         for p in params:
             lines.append(f'| `{p.name}` | {p.type_name} | `{_cell(p.default_text())}` | '
-                         f'{_cell(p.range_text()) or "-"} | {"no" if p.read_only else "yes"} '
-                         f'| {_cell(p.description)} |')
+                         f'{p.unit or "-"} | {_cell(p.bounds_text()) or "-"} | '
+                         f'{"no" if p.read_only else "yes"} | {_cell(p.description)} |')
     return '\n'.join(lines) + '\n'

@@ -63,8 +63,8 @@ def test_cob_icm_has_every_subcommand_and_hides_the_generator(capsys):
     out = capsys.readouterr().out
     for command in ('sim', 'bench', 'demo', 'record', 'replay', 'plot', 'info'):
         assert f'    {command} ' in out
-    assert 'parameters-doc' not in out
-    assert parser.parse_args(['parameters-doc']).command == 'parameters-doc'
+    assert ' docs ' not in out and 'docs,' not in out
+    assert parser.parse_args(['docs']).command == 'docs'
 
 
 def test_a_new_subcommand_is_one_new_module(tmp_path, monkeypatch, capsys):
@@ -92,16 +92,40 @@ def test_python_dash_m_runs_cob_icm():
     assert done.returncode == 0 and done.stdout.startswith('usage: cob-icm info')
 
 
-def test_the_parameter_page_generator_checks_and_writes(tmp_path, capsys):
+def test_the_generated_pages_are_what_the_code_gives(tmp_path, capsys):
     from cob_icm_controller.cli import main
-    from cob_icm_controller.core.parameters import markdown
-    assert main(['parameters-doc', '--check', str(REPO / 'docs' / 'parameters.md')]) == 0
-    stale = tmp_path / 'parameters.md'
-    stale.write_text(markdown().replace('wheel radius', 'radius of the wheel'))
-    assert main(['parameters-doc', '--check', str(stale)]) == 1
-    assert 'differs from the parameter table' in capsys.readouterr().err
-    assert main(['parameters-doc', '--write', str(stale)]) == 0
-    assert stale.read_text() == markdown()
+    from cob_icm_controller.cli.docs import pages
+    assert main(['docs', '--check', str(REPO / 'docs')]) == 0
+    generated = pages()
+    assert set(generated) == {'parameters.md', 'cli.md'}
+    for name, text in generated.items():
+        assert (REPO / 'docs' / name).read_text() == text
+    (tmp_path / 'parameters.md').write_text(
+        generated['parameters.md'].replace('wheel radius', 'radius of the wheel'))
+    (tmp_path / 'cli.md').write_text(generated['cli.md'])
+    assert main(['docs', '--check', str(tmp_path)]) == 1
+    err = capsys.readouterr().err
+    assert 'parameters.md' in err and 'cli.md' not in err.replace('cob-icm docs', '')
+    assert main(['docs', '--write', str(tmp_path)]) == 0
+    assert (tmp_path / 'parameters.md').read_text() == generated['parameters.md']
+
+
+def test_the_command_line_page_holds_every_executable_and_subcommand():
+    page = (REPO / 'docs' / 'cli.md').read_text()
+    for prog in ('icm_controller', 'fake_base', 'scenario_player', 'teleop_keyboard',
+                 'teleop_joy'):
+        assert f'### {prog}\n' in page and f'usage: {prog} [-h]' in page
+    for command in ('sim', 'bench', 'demo', 'record', 'replay', 'plot', 'info'):
+        assert f'### cob-icm {command}\n' in page and f'usage: cob-icm {command}' in page
+
+
+def test_bad_ros_arguments_of_a_bag_command_are_one_plain_line(tmp_path, capsys):
+    from cob_icm_controller.cli import main
+    assert main(['record', '-o', str(tmp_path / 'bag'), 'cmd_vel',
+                 '--ros-args', '--bogus']) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and '--bogus' in err[0] and "['" not in err[0]
+    assert not (tmp_path / 'bag').exists()
 
 
 def test_every_rclpy_init_of_the_command_layer_names_its_arguments():
