@@ -693,7 +693,8 @@ def describe_shortfalls(published: dict, recorded: dict, cycles: int, planned: i
     if cycles < planned:
         out.append(f'ran {cycles} of {planned} planned control cycles '
                    f'({cycles * period_ns * 1e-9:.4g} of {planned * period_ns * 1e-9:.4g} s '
-                   'of scenario; the machine was too busy for real time)')
+                   'of scenario): cycles came late or not at all, as on a busy machine in '
+                   'real time; the metrics cover the cycles that ran')
     return out
 
 

@@ -123,3 +123,24 @@ def test_executable_refuses_bad_parameter_with_one_stderr_line(exe, ros_args, na
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith(f'{exe}: error: parameter {name}')
     assert accepted in lines[0]
+
+
+@pytest.mark.parametrize('node_class, name', [(IcmControllerNode, 'icm_controller'),
+                                              (FakeBaseNode, 'fake_base')])
+def test_the_declared_descriptors_are_the_parameter_table_s(context, node_class, name):
+    from cob_icm_controller.core.parameters import NODES
+    node = node_class(context=context)
+    try:
+        for p in NODES[name]:
+            d = node.describe_parameter(p.name)
+            assert d.description.startswith(p.description), p.name
+            assert d.read_only == p.read_only, p.name
+            if p.low is not None and isinstance(p.default, float):
+                r = d.floating_point_range[0]
+                assert (r.from_value, r.to_value) == (p.low, p.high), p.name
+            elif p.low is not None and isinstance(p.default, int) \
+                    and not isinstance(p.default, bool):
+                r = d.integer_range[0]
+                assert (r.from_value, r.to_value) == (p.low, p.high), p.name
+    finally:
+        node.destroy_node()
