@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import sys
 
-from .common import CliError, csv_list, duration, count, format_metrics, natural, print_json
+from .common import CliError, count, csv_list, duration, format_metrics, natural, print_json
 
 ORDER = 10
 

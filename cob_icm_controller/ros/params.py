@@ -2,8 +2,8 @@
 
 Every parameter's name, default, unit, range and meaning are declared once, in
 ``core/parameters.py``; here each is declared to rclpy with a :class:`ParameterDescriptor`
-carrying its description, unit and accepted range (``FloatingPointRange`` / ``IntegerRange`` for scalars, the
-constraint in words for arrays).  Values come from ``config/cob3.yaml``
+carrying its description, unit and accepted range (``FloatingPointRange`` /
+``IntegerRange`` for scalars, the constraint in words for arrays).  Values come from ``config/cob3.yaml``
 (``--ros-args --params-file``) or ``-p name:=value``.
 
 Start-up: :func:`declare` declares a node's parameters one by one and turns rclpy's

@@ -1,4 +1,4 @@
-"""One declaration per parameter: the core configs, the shipped files and the docs agree with it."""
+"""One declaration per parameter: the core configs, shipped files and docs agree with it."""
 
 from __future__ import annotations
 
