@@ -7,6 +7,8 @@
 # limits are the Care-O-bot 3 hardware values (0.075 m; 0.5; 24.4 rad/s steer, 12.267 rad/s
 # drive; the paper gives 24 rad/s as the steering maximum). Gains k_p, eta, r_0, a, b are
 # the paper's Fig. 7.
+# Every parameter with its unit, range and meaning: docs/parameters.md; the tests hold this
+# file to that table (names, types, ranges).
 /**:
   ros__parameters:
     # steering-axis positions, front-left first, then counter-clockwise (fl, bl, br, fr)

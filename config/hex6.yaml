@@ -1,6 +1,8 @@
 # A six-wheel base (illustrative, not a real robot): a 0.80 m x 0.50 m platform with three
 # Care-O-bot 3 wheel modules per side, at x = 0.35, 0, -0.35 m and y = +-0.25 m, listed
 # counter-clockwise from front-left. Same modules and limits as config/cob3.yaml.
+# Every parameter with its unit, range and meaning: docs/parameters.md; the tests hold this
+# file to that table (names, types, ranges).
 /**:
   ros__parameters:
     axes_x: [0.35, 0.0, -0.35, -0.35, 0.0, 0.35]

@@ -2,6 +2,8 @@
 # 120 degrees apart on a 0.30 m circle, the first straight ahead. Same modules and limits as
 # config/cob3.yaml; only the layout differs. Used to show that every part of the package
 # takes any N >= 3 layout (cob-icm sim --config tri3, cob-icm bench --layouts cob3,tri3,hex6).
+# Every parameter with its unit, range and meaning: docs/parameters.md; the tests hold this
+# file to that table (names, types, ranges).
 /**:
   ros__parameters:
     axes_x: [0.30, -0.15, -0.15]

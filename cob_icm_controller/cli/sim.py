@@ -13,12 +13,13 @@ def cmd_sim(args) -> int:
     """Run the closed loop without ROS and report the section-5 metrics."""
     from ..core.base import ConfigError
     from ..core.config import load_all, number
+    from ..core.parameters import default
     from ..core.scenarios import make_scenario
     from ..core.sim import simulate
     try:
         base, ctrl_cfg, plant_cfg, params = load_all(args.config)
         scenario = make_scenario(args.scenario, args.duration, args.seed)
-        rate = number(params, 'rate_hz', 20.0)
+        rate = number(params, 'rate_hz', default('rate_hz'))
         result = simulate(scenario, args.controller, base=base, controller_config=ctrl_cfg,
                           plant_config=plant_cfg, rate_hz=rate, progress=True)
     except (ConfigError, ValueError) as exc:

@@ -100,7 +100,8 @@ def help_text(prog: str) -> str:
                      '  the ones not fixed at start may be changed at run time):')
         for p in params:
             lines += _param_line(p)
-        lines.append('')
+        lines += ['  use_sim_time (bool, default false)',
+                  '      take the time from /clock (every ROS node has it)', '']
     lines += ['options:', '  -h, --help  show this help and exit', '',
               'ROS arguments follow --ros-args (rcl\'s own syntax), for example:',
               f'  {prog} --ros-args --params-file config/cob3.yaml -p use_sim_time:=true']
