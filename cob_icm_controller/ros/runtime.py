@@ -245,8 +245,9 @@ def init_quietly(argv: Sequence[str], context: Context) -> None:
         rclpy.init(args=list(argv), context=context,
                    signal_handler_options=SignalHandlerOptions.NO)
     finally:
-        # --log-level naming rcl (or every logger) has set what the user asked for
-        if previous is not None and '--log-level' not in argv:
+        # a --log-level rcl:=LEVEL has set what the user asked for; else rcl as it was
+        named = any(a == '--log-level' and b.startswith('rcl:=') for a, b in zip(argv, argv[1:]))
+        if previous is not None and not named:
             set_logger_level('rcl', previous)
 
 
