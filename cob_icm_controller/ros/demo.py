@@ -299,7 +299,8 @@ class DemoResult:
     """A finished demo: metrics, the arrays they came from, where bag and figures went.
 
     ``published`` and ``recorded`` are the messages per recorded topic that the run's nodes
-    published (from the moment the nodes were made) and that the recorder received.
+    published (counted from the moment the recorder was matched to them, plus what it had
+    received before) and that the recorder received.
     """
 
     metrics: dict
@@ -542,7 +543,6 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             fake.odom_pub, fake.slip_pub)]
         if fake.clock_pub is not None:
             topics.append((fake.clock_pub.topic_name, fake.clock_pub.msg_type))
-        published = count_publications(nodes, [name for name, _ in topics])
         base = ctrl.settings.base
         recorder = RecorderNode(topics, command_topic=player.publisher.topic_name,
                                 steer_joints=base.steer_joints, drive_joints=base.drive_joints,
@@ -568,6 +568,12 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         spin_until(main_ex, connected, 5.0, 'in-process topic matching')
         if fast:
             spin_until_idle(record_ex, 5.0)
+        # counted from now, when every publisher the recorder depends on is matched to it (a
+        # message published before it had matched can never reach it); what it got before
+        # counts as published and recorded
+        published = count_publications([n for n in nodes if n is not recorder],
+                                       [name for name, _ in topics])
+        before = dict(recorder.data.counts)
 
         period_ns = int(round(1e9 / ctrl.settings.rate_hz))
         label = f'demo {scene.name}'
@@ -605,6 +611,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         if not fast:
             for node in (ctrl, fake, player):
                 main_ex.remove_node(node)
+        published = {t: n + before.get(t, 0) for t, n in published.items()}
         drain_recorder(record_ex if fast else main_ex, recorder, published)
         data = recorder.data
         if data.first_command_log_ns is None:
