@@ -14,9 +14,10 @@ import sys
 
 import yaml
 
-from .base import BaseConfig, ConfigError
+from .base import BaseConfig, ConfigError, _check_range
 from .controllers.common import ControllerConfig
 from .controllers.gains import SphereGains
+from .parameters import bounds
 from .plant import PlantConfig
 from .potential import PotentialGains
 
@@ -109,8 +110,7 @@ def plant_config(params: dict) -> PlantConfig:
               if k in params}
     if 'rate_hz' in params:
         rate = number(params, 'rate_hz')
-        if not rate > 0:
-            raise ConfigError(f'parameter rate_hz = {rate!r} must be positive')
+        _check_range('rate_hz', rate, *bounds('rate_hz', 'fake_base'))
         kwargs['step'] = 1.0 / rate
     return PlantConfig(**kwargs)
 

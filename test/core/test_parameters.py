@@ -147,3 +147,13 @@ def test_the_table_imports_nothing_of_the_package_and_no_rclpy():
         elif isinstance(node, ast.ImportFrom):
             imported.add('.' * node.level + (node.module or ''))
     assert imported <= {'__future__', 'dataclasses', 'math', 'typing'}, imported
+
+
+def test_the_parameter_file_loader_checks_fake_base_s_rate_against_the_table():
+    from cob_icm_controller.core.config import plant_config
+    low, high, _ = P.bounds('rate_hz', 'fake_base')
+    assert plant_config({'rate_hz': low}).step == 1.0 / low
+    assert plant_config({'rate_hz': high}).step == 1.0 / high
+    for bad in (math.nextafter(low, 0.0), math.nextafter(high, math.inf)):
+        with pytest.raises(ConfigError, match='rate_hz'):
+            plant_config({'rate_hz': bad})
