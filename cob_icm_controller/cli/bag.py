@@ -393,7 +393,8 @@ def register(subparsers: Any) -> None:
                               'published as Twist. With --check: recompute the recorded '
                               "run's wheel_commands with the controller core and the plant.")
     p.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')
-    p.add_argument('--rate', type=positive, default=1.0, help='playback speed (default 1)')
+    p.add_argument('--rate', type=positive, default=1.0, metavar='X',
+                   help='playback speed (default 1)')
     p.add_argument('--loop', action='store_true', help='start over at the end, until Ctrl-C')
     p.add_argument('--remap', type=_remap, action='append', metavar='SRC:=DST',
                    help='publish recorded topic SRC under DST (repeatable)')
@@ -410,13 +411,14 @@ def register(subparsers: Any) -> None:
     p.add_argument('--check', action='store_true',
                    help="don't publish: feed the recorded commands through the controller "
                    'core and plant and compare the wheel_commands')
-    p.add_argument('--tolerance', type=non_negative, default=1e-6,
+    p.add_argument('--tolerance', type=non_negative, default=1e-6, metavar='X',
                    help='--check: largest accepted difference (default 1e-6)')
-    p.add_argument('--config', default=None,
+    p.add_argument('--config', default=None, metavar='FILE',
                    help='--check: parameter file or layout name (default: config/cob3.yaml)')
-    p.add_argument('--controller', default=None,
+    p.add_argument('--controller', default=None, metavar='NAME',
                    help="--check: controller core (default: the parameter file's)")
-    p.add_argument('--namespace', default=None, help='--check: namespace of the recorded run')
+    p.add_argument('--namespace', default=None, metavar='NS',
+                   help='--check: namespace of the recorded run')
     p.add_argument('--json', action='store_true', help='--check: print the report as JSON')
     p.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args', default=None,
                    help='ROS arguments (namespace, ...) for the player node')
@@ -428,9 +430,9 @@ def register(subparsers: Any) -> None:
                               'recorded run as PNG files.')
     p.add_argument('bag', metavar='BAG', help='bag directory or .mcap file')
     p.add_argument('-o', '--output', required=True, metavar='DIR', help='output directory')
-    p.add_argument('--config', default=None,
+    p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
-    p.add_argument('--namespace', default=None, help='namespace of the recorded run')
+    p.add_argument('--namespace', default=None, metavar='NS', help='namespace of the recorded run')
     p.set_defaults(func=cmd_plot)
 
     p = subparsers.add_parser('info', help='topics, types, counts and duration of a bag',

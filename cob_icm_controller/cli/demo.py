@@ -74,8 +74,10 @@ def register(sub) -> None:
                        f'{EXIT_DATA_LOST} when the bag lacks messages the nodes published.')
     p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS),
                    help='scenario (default fig8)')
-    p.add_argument('--duration', type=duration, help='s (scenario default if omitted)')
-    p.add_argument('--seed', type=natural, default=None, help='random scenarios (default 1)')
+    p.add_argument('--duration', type=duration, metavar='S',
+                   help='scenario length in s (default: the scenario\'s)')
+    p.add_argument('--seed', type=natural, default=None, metavar='N',
+                   help='seed of the random scenarios (default 1)')
     p.add_argument('--controller', default=None, choices=sorted(CONTROLLERS),
                    help='controller core (default: the parameter file\'s)')
     p.add_argument('--out', default='runs', metavar='DIR',
@@ -85,6 +87,6 @@ def register(sub) -> None:
     p.add_argument('--json', action='store_true',
                    help='print only the metrics as one JSON object on stdout (the summary '
                    'goes to stderr)')
-    p.add_argument('--config', default=None,
+    p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.set_defaults(func=cmd_demo)

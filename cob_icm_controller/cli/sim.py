@@ -65,11 +65,13 @@ def register(sub) -> None:
                        'wheel-module plant (no ROS) and print the run\'s metrics.')
     p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS),
                    help='scenario (default fig8)')
-    p.add_argument('--duration', type=duration, help='s (scenario default if omitted)')
-    p.add_argument('--seed', type=natural, default=None, help='random scenarios (default 1)')
+    p.add_argument('--duration', type=duration, metavar='S',
+                   help='scenario length in s (default: the scenario\'s)')
+    p.add_argument('--seed', type=natural, default=None, metavar='N',
+                   help='seed of the random scenarios (default 1)')
     p.add_argument('--controller', default='paper', choices=sorted(CONTROLLERS),
                    help='controller core (default paper)')
-    p.add_argument('--config', default=None,
+    p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     p.add_argument('--plot', metavar='DIR', help='write the paper-style figures into DIR')
@@ -79,17 +81,20 @@ def register(sub) -> None:
                        description='Run every controller on every standard scenario (and '
                        'layout) without ROS and print one table of metrics.')
     p.add_argument('--json', action='store_true', help='print one JSON list of metrics')
-    p.add_argument('--layouts', type=csv_list(None), default=['cob3'],
+    p.add_argument('--layouts', type=csv_list(None), default=['cob3'], metavar='LIST',
                    help='comma-separated layouts or .yaml files (default cob3; '
                         'tri3 and hex6 ship too)')
     p.add_argument('--scenarios', type=csv_list(sorted(SCENARIOS)), default=list(STANDARD),
+                   metavar='LIST',
                    help=f'comma-separated scenarios (default {",".join(STANDARD)})')
-    p.add_argument('--controllers', type=csv_list(sorted(CONTROLLERS)),
+    p.add_argument('--controllers', type=csv_list(sorted(CONTROLLERS)), metavar='LIST',
                    default=sorted(CONTROLLERS),
                    help=f'comma-separated controllers (default {",".join(sorted(CONTROLLERS))})')
-    p.add_argument('--random-duration', type=duration, default=7200.0,
+    p.add_argument('--random-duration', type=duration, default=7200.0, metavar='S',
                    help="s of the random scenario (default 7200, the paper's 2 h)")
-    p.add_argument('--seed', type=natural, default=1, help='seed of the random scenario '
+    p.add_argument('--seed', type=natural, default=1, metavar='N',
+                   help='seed of the random scenario '
                    '(default 1)')
-    p.add_argument('--jobs', type=count, default=None, help='parallel runs (default: cores)')
+    p.add_argument('--jobs', type=count, default=None, metavar='N',
+                   help='parallel runs (default: cores)')
     p.set_defaults(func=cmd_bench)

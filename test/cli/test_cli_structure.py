@@ -116,7 +116,9 @@ def test_the_command_line_page_holds_every_executable_and_subcommand():
                  'teleop_joy'):
         assert f'### {prog}\n' in page and f'usage: {prog} [-h]' in page
     for command in ('sim', 'bench', 'demo', 'record', 'replay', 'plot', 'info'):
-        assert f'### cob-icm {command}\n' in page and f'usage: cob-icm {command}' in page
+        assert f'### cob-icm {command}\n' in page
+    section = page.split('### cob-icm replay\n')[1].split('\n### ')[0]
+    assert '| `--remap SRC:=DST` |' in section and '| `BAG` |' in section
 
 
 def test_bad_ros_arguments_of_a_bag_command_are_one_plain_line(tmp_path, capsys):
