@@ -16,6 +16,7 @@ class CliError(Exception):
 
 
 def float_arg(text: str) -> float:
+    """Return a float (argparse type)."""
     try:
         return float(text)
     except ValueError:
@@ -43,6 +44,7 @@ MAX_DURATION = 1e6
 
 
 def duration(text: str) -> float:
+    """Return a run length in s, positive and at most MAX_DURATION (argparse type)."""
     value = positive(text)
     if value > MAX_DURATION:
         raise argparse.ArgumentTypeError(f'at most {MAX_DURATION:g} s, got {text!r}')
@@ -50,6 +52,7 @@ def duration(text: str) -> float:
 
 
 def natural(text: str) -> int:
+    """Return an integer >= 0 (argparse type)."""
     try:
         value = int(text)
     except ValueError:
@@ -60,6 +63,7 @@ def natural(text: str) -> int:
 
 
 def count(text: str) -> int:
+    """Return an integer >= 1 (argparse type)."""
     try:
         value = int(text)
     except ValueError:
@@ -107,6 +111,7 @@ def format_metrics(metrics: dict) -> str:
 
 
 def csv_list(choices):
+    """Return an argparse type: a comma-separated list, each item one of ``choices``."""
     def parse(text: str):
         items = [t for t in text.split(',') if t]
         bad = [t for t in items if choices is not None and t not in choices]

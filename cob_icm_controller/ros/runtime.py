@@ -233,8 +233,11 @@ def ros_argument_error(exc: BaseException) -> str:
 
 
 def init_quietly(argv: Sequence[str], context: Context) -> None:
-    """``rclpy.init`` with no rclpy signal handlers; rcl's own error log of a bad argument
-    is held back (the caller reports the exception as one line)."""
+    """Call ``rclpy.init`` without rclpy's signal handlers, holding back rcl's error log.
+
+    rcl logs its refusal of a bad argument before the exception comes; the caller reports
+    the exception as one line instead.
+    """
     from rclpy.logging import LoggingSeverity, get_logger_level, set_logger_level
     try:
         previous = get_logger_level('rcl')
@@ -252,8 +255,11 @@ def init_quietly(argv: Sequence[str], context: Context) -> None:
 
 
 def _given_names(argv: Sequence[str], node: Node) -> set[str]:
-    """Return the parameter names this command line gives ``node`` by name: ``-p`` rules
-    and the entries of parameter-file sections naming the node (not ``/**``)."""
+    """Return the parameter names this command line gives ``node`` by name.
+
+    Those are the ``-p`` rules (unscoped or scoped to the node) and the entries of the
+    parameter-file sections naming the node (not ``/**``).
+    """
     names, in_ros, files = set(), False, []
     for k, arg in enumerate(argv):
         if arg == '--ros-args':
@@ -295,8 +301,7 @@ def _flat_names(params: dict, prefix: str = '') -> list[str]:
 
 
 def undeclared_overrides(node: Node, argv: Sequence[str] = ()) -> list[tuple[str, str | None]]:
-    """Return (name, nearest declared name or None) for each value given for ``node`` that it
-    does not declare.
+    """Return (name, nearest declared name or None) per value given for an undeclared name.
 
     A ``/**`` entry of a parameter file is for every node: one that another node of the
     package declares (the base geometry, for a scenario_player started with the shared
