@@ -64,7 +64,7 @@ from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..bag.writer import serialize
+from ..cdr import HEADER_LE, field_offsets, serialize
 from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
 from ..core.config import base_config, controller_config
 from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
@@ -282,48 +282,31 @@ def _fill_vector3(msg: Vector3Stamped, xyz, sec: int, nanosec: int) -> None:
     vector.x, vector.y, vector.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
 
 
-#: stamp and values that mark where a wheel_commands message keeps them in its CDR bytes
-_SEC_MARK, _NANOSEC_MARK = 0x5EC0DE01, 0x3ADE0DE5
 _STAMP = struct.Struct('<iI')            # builtin_interfaces/Time: int32 sec, uint32 nanosec
 
 
 def _trajectory_layout(traj: JointTrajectory, point: JointTrajectoryPoint):
     """Return where the CDR bytes of a wheel_commands message hold its stamp and values.
 
-    rclpy's serializer writes the message once, with marker values; each cycle then packs
-    its stamp and 3 x n values into those bytes at the markers' places and publishes them
-    (what publishing the message object would send, at a fraction of the cost: about 17 us
-    for rclpy's conversion of the message, 3 for publishing bytes).  Returns (bytearray,
-    stamp offset, struct.Struct of n doubles, offsets of the positions, velocities and
-    accelerations), or None when the bytes are not little-endian plain CDR or a marker is
-    not found exactly once (the message object is then published).
+    The message is serialized once (:func:`~cob_icm_controller.cdr.serialize`: no trailing
+    slack, padding zeroed); each cycle packs its stamp and 3 x n values into those bytes at
+    the fields' offsets and publishes them, what publishing the message object would send
+    without rclpy's conversion of the message.  Returns (bytearray, stamp offset,
+    struct.Struct of n doubles, offsets of the positions, velocities and accelerations), or
+    None when the bytes are not little-endian plain CDR (the message object is then
+    published).
     """
     n = len(traj.joint_names)
-    marks = [(1.0 + k / 64.0) * 2.0 ** -1000 for k in range(3 * n)]
-    traj.header.stamp.sec, traj.header.stamp.nanosec = _SEC_MARK, _NANOSEC_MARK
-    point.positions = array.array('d', marks[:n])
-    point.velocities = array.array('d', marks[n:2 * n])
-    point.accelerations = array.array('d', marks[2 * n:])
-    duration = point.time_from_start
-    kept = duration.sec, duration.nanosec
-    # the message's last field marks its end: rclpy's serialized buffer can be longer
-    # than the message (4 bytes more here), and a reader checking the size refuses that
-    duration.sec, duration.nanosec = _SEC_MARK + 1, _NANOSEC_MARK + 1
-    # (the writer's serialize: no trailing slack, alignment padding zeroed, so that no
-    # stale heap bytes of the serializer's buffer go out with every command)
+    point.positions = array.array('d', [0.0] * n)
+    point.velocities = array.array('d', [0.0] * n)
+    point.accelerations = array.array('d', [0.0] * n)
     raw = serialize(traj)
-    duration.sec, duration.nanosec = kept
-    stamp = _STAMP.pack(_SEC_MARK, _NANOSEC_MARK)
-    last = _STAMP.pack(_SEC_MARK + 1, _NANOSEC_MARK + 1)
-    values = struct.Struct(f'<{n}d')
-    blocks = [values.pack(*marks[k * n:(k + 1) * n]) for k in range(3)]
-    if not n or raw[:4] != b'\x00\x01\x00\x00' \
-            or any(raw.count(b) != 1 for b in (stamp, last, *blocks)):
+    if not n or raw[:4] != HEADER_LE:
         return None
-    end = raw.find(last) + len(last)
-    buf = bytearray(raw[:end])
-    _STAMP.pack_into(buf, end - len(last), *kept)
-    return buf, raw.find(stamp), values, tuple(raw.find(b) for b in blocks)
+    stamp, *values_at = field_offsets(traj, raw, [
+        ('header', 'stamp', 'sec'), ('points', 0, 'positions'), ('points', 0, 'velocities'),
+        ('points', 0, 'accelerations')])
+    return bytearray(raw), stamp, struct.Struct(f'<{n}d'), tuple(values_at)
 
 
 class IcmControllerNode(Node):

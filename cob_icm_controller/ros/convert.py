@@ -8,9 +8,7 @@ its joints differently still works.  Functions that read a message raise
 from __future__ import annotations
 
 import functools
-from itertools import repeat
 import math
-import struct
 from typing import Sequence
 
 from builtin_interfaces.msg import Time
@@ -22,6 +20,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from ..cdr import CdrError, read_joint_state
 from ..core.base import WheelCommand, WheelState
 
 
@@ -202,29 +201,6 @@ def joint_values(names: tuple[str, ...], position: Sequence[float],
 
 
 _isfinite = math.isfinite
-_U32 = struct.Struct('<I').unpack_from
-_DOUBLES: dict[int, struct.Struct] = {}
-
-
-class _Undecided(Exception):
-    """The fast CDR reader does not take this message (rclpy's deserializer is asked)."""
-
-
-def _cdr_doubles(raw: bytes, off: int) -> tuple[tuple[float, ...], int]:
-    """Return a CDR sequence<double> at ``off`` (raw offset) and the offset after it."""
-    (count,) = _U32(raw, off)
-    off += 4
-    if not count:
-        return (), off
-    if count * 8 > len(raw):
-        raise _Undecided
-    off += -(off - 4) % 8              # doubles are aligned to 8 within the CDR payload
-    fmt = _DOUBLES.get(count)
-    if fmt is None:
-        fmt = struct.Struct(f'<{count}d')
-        if len(_DOUBLES) < 64:
-            _DOUBLES[count] = fmt
-    return fmt.unpack_from(raw, off), off + 8 * count
 
 
 class JointStateReader:
@@ -250,8 +226,8 @@ class JointStateReader:
         """Return (names, positions, velocities) of one serialized JointState."""
         what = 'joint_states'
         try:
-            names, position, velocity = self._read_cdr(raw)
-        except _Undecided:
+            names, position, velocity = read_joint_state(raw, self._names)
+        except CdrError:
             try:
                 msg = deserialize_message(raw, JointState)
             except Exception as exc:      # noqa: BLE001 - rclpy raises plain exceptions here
@@ -260,56 +236,6 @@ class JointStateReader:
                                    f'{text})') from None
             names, position, velocity = tuple(msg.name), msg.position, msg.velocity
         return joint_values(names, position, velocity)
-
-    def _read_cdr(self, raw: bytes) -> tuple[tuple[str, ...], tuple[float, ...],
-                                             tuple[float, ...]]:
-        """Read (name, position, velocity) of a JointState in little-endian plain CDR.
-
-        Any other encoding (big-endian, XCDR2) or anything unexpected raises
-        :class:`_Undecided`.  Offsets are into ``raw``; CDR aligns within the payload that
-        follows the 4-byte encapsulation header.
-        """
-        if len(raw) < 16 or raw[:4] != b'\x00\x01\x00\x00':
-            raise _Undecided
-        u32 = _U32
-        try:
-            # payload: header.stamp (int32 sec, uint32 nanosec), header.frame_id, name, ...
-            (length,) = u32(raw, 12)
-            off = 16 + length
-            off += -off % 4
-            known = self._names.get(off)
-            if known is not None and raw.startswith(known[0], off):
-                names = known[1]
-                off += len(known[0])
-            else:
-                start = off
-                (count,) = u32(raw, off)
-                off += 4
-                if count * 5 > len(raw):
-                    raise _Undecided
-                read = []
-                for _ in repeat(None, count):
-                    off += -off % 4
-                    (length,) = u32(raw, off)
-                    first, end = off + 4, off + 3 + length
-                    if not length or raw[end] != 0 or raw.find(0, first, end) != -1:
-                        raise _Undecided       # no terminating NUL, or an embedded one
-                    read.append(raw[first:end].decode())
-                    off = end + 1
-                names = tuple(read)
-                if known is not None or len(self._names) < 16:
-                    self._names[start] = (raw[start:off], names)
-            off += -off % 4
-            position, off = _cdr_doubles(raw, off)
-            off += -off % 4
-            velocity, off = _cdr_doubles(raw, off)
-            off += -off % 4
-            _, off = _cdr_doubles(raw, off)        # effort: read only to check the length
-        except (struct.error, IndexError, UnicodeDecodeError):
-            raise _Undecided from None
-        if off > len(raw):
-            raise _Undecided
-        return names, position, velocity
 
 
 def wheel_state(msg: JointState, steer_joints: Sequence[str],

@@ -22,6 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
+from cob_icm_controller import cdr
 from cob_icm_controller.core.base import WheelCommand
 from cob_icm_controller.ros import convert
 from cob_icm_controller.ros.controller_node import IcmControllerNode
@@ -89,9 +90,9 @@ def test_joint_state_reader_matches_rclpy_deserializer_and_joint_arrays():
             np.testing.assert_array_equal(np.asarray(got[2], float), ref[2])
             taken += 1
             try:
-                reader._read_cdr(raw)
+                cdr.read_joint_state(raw, {})
                 fast += 1
-            except convert._Undecided:
+            except cdr.CdrError:
                 pass
     assert taken > 1000 and fast == taken        # Fast DDS's CDR: read without rclpy
 
@@ -115,8 +116,8 @@ def test_joint_state_reader_refuses_truncated_and_foreign_bytes():
         reader(b'\x00\x01\x00\x00\xff\xff\xff\xff')
     big = bytearray(serialize_message(JointState(name=['a'], position=[1.0])))
     big[1] = 0                                   # big-endian header: rclpy's deserializer
-    with pytest.raises(convert._Undecided):
-        reader._read_cdr(bytes(big))
+    with pytest.raises(cdr.CdrError):
+        cdr.read_joint_state(bytes(big), {})
 
 
 def _command(rng: random.Random, n: int) -> WheelCommand:
