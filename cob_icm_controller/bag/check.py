@@ -1,34 +1,24 @@
-"""``replay --check``: feed a recorded run's commands through the controller core and plant.
+"""``replay --check``: recompute a recorded run's wheel_commands with the controller core.
 
-The controller node and the fake base are thin wrappers of ``core.controllers`` and
-``core.plant.WheelModulePlant``; given the same inputs at the same times they give the same
-outputs.  :func:`check_run` rebuilds the closed loop from the bag and compares, cycle by
-cycle, the recomputed ``wheel_commands`` with the recorded ones.
+A bag recorded with icm_controller's ``cycle_inputs`` (every recording of the controller's
+topics: ``cob-icm demo``, ``cob-icm record -a``) holds, per cycle, what the core took in --
+the arbitrated target, the measured wheel states, the time since the last cycle and whether
+the core was reset from the measurement.  :func:`check_run` then re-runs the core on exactly
+those inputs and compares each command with the wheel_commands of the same stamp, so any run
+checks clean whatever its timing (real time, separate processes), and a difference names the
+first cycle and joint where it appears.
 
-Alignment convention (what the node and the recorder must do for an exact match):
+A bag without ``cycle_inputs`` is recomputed as a closed loop instead: the recorded Twist
+commands fed through arbitration, the core and the wheel-module plant.  That matches only a
+lockstep run (``cob-icm demo --fast``, a simulation), under this convention:
 
-1. *Cycles* are the recorded ``wheel_commands`` header stamps.  Stamps are put on the grid
-   ``t_0 + k / rate_hz`` (``t_0`` the first stamp, nearest grid slot); a second message in
-   one slot (the rest command icm_controller publishes on shutdown carries the last cycle's
-   clock reading) is not a cycle and is left out.  The first cycle is the one in which the
-   node reset its controller core from the measured wheel states.
-2. *Commands* are the Twist messages on the controller's sources (``sources`` /
-   ``priorities`` of the parameter file, under the run's namespace), taken at their **log
-   times**: the recorder's clock must read what the controller's clock read when the
-   controller took the message.  A command logged at ``t`` is seen by every cycle at ``T``
-   with ``t <= T`` -- a command logged at a cycle's time is used by that cycle -- and is
-   fresh while ``0 <= T - t < command_timeout`` (integer nanoseconds, the
-   ``int(command_timeout * 1e9)`` of the node).  Of the fresh sources the highest priority
-   wins; in a tie, the later one.  Non-finite Twists are ignored (the node refuses them).
-   Without a fresh source the target is rho = 0 with the last phi and theta.
-3. *The plant* starts at the first recorded ``joint_states`` (its stamp is plant time 0;
-   without joint_states: at the first cycle, wheels as ``initial_steer_angles``) and is
-   advanced in steps of ``round(1e9 / fake_base rate_hz)`` ns (the fake base's
-   ``step_ns * 1e-9`` seconds) up to each cycle; the cycle then reads the plant state as
-   its measurement, and its command is given to the plant at that time.
-
-Recorded ``joint_states``, ``icm_state`` and ``icm_target`` are compared too, for
-information; the verdict is on ``wheel_commands`` only.
+1. *Cycles* are the recorded ``wheel_commands`` header stamps, put on the grid
+   ``t_0 + k / rate_hz``; a second message in one slot (the rest command at shutdown) is
+   left out.  The first cycle resets the core from the measured wheel states.
+2. *Commands* are the Twists on the controller's sources at their log times: a command
+   logged at ``t`` is seen by every cycle at ``T >= t`` and fresh while
+   ``T - t < command_timeout``; the highest priority wins, in a tie the later one.
+3. *The plant* starts at the first ``joint_states`` and advances in the fake base's steps.
 """
 
 from __future__ import annotations
@@ -42,7 +32,10 @@ import numpy as np
 from .runlog import RecordedRun, load_run
 from .schema import BagError
 
-__all__ = ['CheckReport', 'check_run', 'run_closed_loop']
+__all__ = ['CheckReport', 'check_run', 'replay_cycles', 'run_closed_loop']
+
+CYCLE_INPUTS = 'cycle_inputs'
+_EXTRA = ('target_rho', 'target_phi', 'target_theta', 'elapsed')
 
 DEFAULT_TOLERANCE = 1e-6
 
@@ -61,6 +54,8 @@ class CheckReport:
     missing_cycles: int = 0
     controller: str = ''
     notes: list[str] = field(default_factory=list)
+    method: str = 'closed loop'              # or 'cycle inputs'
+    first_difference: str = ''               # the first cycle and joint over the tolerance
 
     @property
     def max_difference(self) -> float:
@@ -74,15 +69,21 @@ class CheckReport:
 
     def lines(self) -> list[str]:
         """Return the report as lines of text."""
-        out = [f'{self.path}: {self.cycles} cycles recomputed with controller '
-               f'{self.controller!r}; command inputs: '
-               + (', '.join(f'{k} ({v})' for k, v in self.inputs.items()) or 'none')]
+        if self.method == 'cycle inputs':
+            out = [f'{self.path}: {self.cycles} cycles recomputed with controller '
+                   f'{self.controller!r} from the recorded cycle inputs']
+        else:
+            out = [f'{self.path}: {self.cycles} cycles recomputed with controller '
+                   f'{self.controller!r} in a closed loop; command inputs: '
+                   + (', '.join(f'{k} ({v})' for k, v in self.inputs.items()) or 'none')]
         out.append('max |recomputed - recorded|:')
         for name, value in self.differences.items():
             out.append(f'  wheel_commands {name:<20} {value:.3e}')
         for name, value in self.information.items():
             out.append(f'  {name:<35} {value:.3e}  (information)')
         out.extend(f'note: {n}' for n in self.notes)
+        if self.first_difference and not self.ok:
+            out.append(f'first difference: {self.first_difference}')
         verdict = 'OK' if self.ok else 'MISMATCH'
         out.append(f'{verdict}: max difference {self.max_difference:.3e} '
                    f'(tolerance {self.tolerance:g})')
@@ -95,7 +96,8 @@ class CheckReport:
                 'max_difference': self.max_difference, 'differences': self.differences,
                 'information': self.information, 'inputs': self.inputs,
                 'skipped_duplicates': self.skipped_duplicates,
-                'missing_cycles': self.missing_cycles, 'notes': self.notes}
+                'missing_cycles': self.missing_cycles, 'notes': self.notes,
+                'method': self.method, 'first_difference': self.first_difference}
 
 
 @dataclass
@@ -263,6 +265,109 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
             'joint_states': (js_diff, js_compared), **out}
 
 
+def _cycle_inputs(path: Any, topic: str, joints: list[str]) -> list[tuple] | None:
+    """Return (stamp ns, event, positions, velocities) per recorded cycle, None without any."""
+    from .reader import BagReader
+    reader = BagReader(path, log_problems=False)
+    if not any(t.name == topic and t.type == 'sensor_msgs/msg/JointState'
+               for t in reader.topic_info()):
+        return None
+    names = tuple(joints) + _EXTRA
+    rows = []
+    for _, _, log_ns, _, msg in reader.decoded([topic]):
+        if tuple(msg.name) != names:
+            raise BagError(f'{topic}: the message at {log_ns} ns names ({", ".join(msg.name)}), '
+                           f'not the configured base\'s joints and {", ".join(_EXTRA)}')
+        if len(msg.position) != len(names) or len(msg.velocity) != len(names):
+            raise BagError(f'{topic}: the message at {log_ns} ns has '
+                           f'{len(msg.position)} positions and {len(msg.velocity)} velocities '
+                           f'for {len(names)} names')
+        stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+        rows.append((int(stamp), str(msg.header.frame_id),
+                     np.array(msg.position, dtype=float), np.array(msg.velocity, dtype=float)))
+    rows.sort(key=lambda r: r[0])
+    return rows
+
+
+_FIELDS = (('position', 'positions', 'steer_angle', 'drive_angle'),
+           ('velocity', 'velocities', 'steer_rate', 'drive_rate'),
+           ('acceleration', 'accelerations', 'steer_accel', 'drive_accel'))
+
+
+def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints: list[str],
+                  tolerance: float) -> dict[str, Any]:
+    """Re-run the core on recorded cycle inputs; compare with the recorded wheel_commands.
+
+    Returns the max differences per field, the icm values per cycle, the compared cycles'
+    stamps, the first difference over the tolerance (text) and notes.
+    """
+    from ..core.base import WheelState
+    from ..core.controllers import make_controller
+    s = settings
+    n = s.base.n_wheels
+    ctrl = make_controller(s.controller, s.model, s.controller_config, 1.0 / s.rate_hz)
+    where: dict[int, int] = {}
+    for index, stamp in enumerate(recorded.stamp_ns.tolist()):
+        where.setdefault(int(stamp), index)          # a cycle's command comes first
+    differences: dict[str, float] = {}
+    for what, plural, _, _ in _FIELDS:
+        if getattr(recorded, what) is not None:
+            differences[f'steer {plural}'] = differences[f'drive {plural}'] = 0.0
+    notes: list[str] = []
+    first = ''
+    started = False
+    skipped = without_command = 0
+    stamps: list[int] = []
+    icm_state: list[Any] = []
+    icm_target: list[Any] = []
+    t0 = rows[0][0] if rows else 0
+    for k, (stamp, event, pos, vel) in enumerate(rows):
+        if event == 'rebuilt' and started:
+            notes.append(f'the core was rebuilt by a parameter change at cycle {k} '
+                         f'({(stamp - t0) * 1e-9:.3f} s): compared up to there')
+            break
+        measured = WheelState(pos[:n].copy(), vel[:n].copy(), pos[n:2 * n].copy(),
+                              vel[n:2 * n].copy())
+        if event in ('reseed', 'rebuilt'):
+            ctrl.reset(measured)
+            started = True
+        if not started:
+            skipped += 1
+            continue
+        target = pos[2 * n:2 * n + 3].copy()
+        cmd = ctrl.step(target, measured)
+        j = where.get(stamp)
+        if j is None:
+            without_command += 1
+            continue
+        stamps.append(stamp)
+        icm_state.append(np.array(ctrl.icm, dtype=float))
+        icm_target.append(np.array(ctrl.limited_target(target), dtype=float))
+        for what, plural, steer_name, drive_name in _FIELDS:
+            theirs = getattr(recorded, what)
+            if theirs is None:
+                continue
+            ours = np.concatenate([getattr(cmd, steer_name), getattr(cmd, drive_name)])
+            diff = np.abs(ours - theirs[j])
+            for side, part in (('steer', slice(0, n)), ('drive', slice(n, 2 * n))):
+                key = f'{side} {plural}'
+                differences[key] = max(differences[key], float(diff[part].max()))
+            if not first and not np.all(diff <= tolerance):
+                i = int(np.argmax(~(diff <= tolerance)))
+                side = 'steer' if i < n else 'drive'
+                first = (f'cycle {k} at {(stamp - t0) * 1e-9:.3f} s, {side} {plural[:-1]} of '
+                         f'{joints[i]}: recomputed {ours[i]:.9g}, recorded {theirs[j][i]:.9g}')
+    if skipped:
+        notes.append(f'{skipped} cycles before the first reset from the measured wheel states '
+                     '(the core state before it is unknown) left out')
+    if without_command:
+        notes.append(f'{without_command} cycles without a recorded wheel_commands of their stamp')
+    return {'differences': differences, 'cycle_ns': np.array(stamps, dtype=np.int64),
+            'icm_state': np.array(icm_state).reshape(-1, 3),
+            'icm_target': np.array(icm_target).reshape(-1, 3), 'first': first,
+            'notes': notes}
+
+
 def _series_difference(series: Any, cycle_ns: np.ndarray, values: np.ndarray) -> float | None:
     """Return the max abs difference at the cycles a stamped series has (None: none)."""
     if series is None or not len(series.stamp_ns):
@@ -293,6 +398,23 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
     if run.wheel_commands is None or not len(run.wheel_commands.stamp_ns):
         raise BagError(f"bag '{path}' has no messages on {run.namespace}/wheel_commands: "
                        'nothing to check')
+    rows = _cycle_inputs(path, f'{run.namespace}/{CYCLE_INPUTS}', joints)
+    if rows is not None:
+        try:
+            replayed = replay_cycles(rows, run.wheel_commands, settings, joints, tolerance)
+        except (ValueError, FloatingPointError) as err:
+            raise BagError(f"the run in '{path}' cannot be recomputed: {err}") from None
+        information = {}
+        for name in ('icm_state', 'icm_target'):
+            value = _series_difference(getattr(run, name), replayed['cycle_ns'],
+                                       replayed[name])
+            if value is not None:
+                information[name] = value
+        return CheckReport(path=str(path), cycles=len(replayed['cycle_ns']),
+                           tolerance=float(tolerance), differences=replayed['differences'],
+                           information=information, inputs={}, controller=settings.controller,
+                           notes=replayed['notes'], method='cycle inputs',
+                           first_difference=replayed['first'])
     try:
         result = run_closed_loop(run, settings)
     except (ValueError, FloatingPointError) as err:    # e.g. non-finite recorded states

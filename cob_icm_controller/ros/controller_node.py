@@ -70,6 +70,7 @@ from ..core.config import base_config, controller_config
 from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
+from .cycle_log import CycleLog
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 
@@ -371,6 +372,7 @@ class IcmControllerNode(Node):
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
         self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        self.cycle_log = CycleLog(self, s.base.steer_joints, s.base.drive_joints)
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
         self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
@@ -451,7 +453,7 @@ class IcmControllerNode(Node):
             icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
             target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
         self.target = target
-        cmd = self.controller.step(target, self.feedback.state())
+        cmd = self.cycle_log.step(self.controller, target, self.feedback.state(), now_ns)
         limited = self.controller.limited_target(target)
         if source is not None and source.unchecked:
             source.unchecked = False

@@ -526,7 +526,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         topics = [(player.publisher.topic_name, player.publisher.msg_type)]
         topics += [(p.topic_name, p.msg_type) for p in (
             ctrl.wheel_commands_pub, ctrl.icm_state_pub, ctrl.icm_target_pub,
-            ctrl.cmd_vel_active_pub, ctrl.diagnostics_pub, fake.joint_states_pub,
+            ctrl.cmd_vel_active_pub, ctrl.diagnostics_pub, ctrl.cycle_log.publisher,
+            fake.joint_states_pub,
             fake.odom_pub, fake.slip_pub)]
         if fake.clock_pub is not None:
             topics.append((fake.clock_pub.topic_name, fake.clock_pub.msg_type))
