@@ -355,7 +355,7 @@ def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints:
             if not first and not np.all(diff <= tolerance):
                 i = int(np.argmax(~(diff <= tolerance)))
                 side = 'steer' if i < n else 'drive'
-                first = (f'cycle {k} at {(stamp - t0) * 1e-9:.3f} s, {side} {plural[:-1]} of '
+                first = (f'cycle {k} at {(stamp - t0) * 1e-9:.3f} s, {side} {what} of '
                          f'{joints[i]}: recomputed {ours[i]:.9g}, recorded {theirs[j][i]:.9g}')
     if skipped:
         notes.append(f'{skipped} cycles before the first reset from the measured wheel states '
