@@ -55,7 +55,12 @@ def test_realtime_demo_checks_clean(realtime_bag: Path) -> None:
 
 def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                        ) -> None:
-    """icm_controller, fake_base, scenario_player and `cob-icm record -a`, four processes."""
+    """icm_controller, fake_base, scenario_player and `cob-icm record -a`, four processes.
+
+    fake_base is stopped (SIGSTOP) long enough for the controller to lose its feedback and,
+    when it goes on, to restart from the measured wheel states: a reset in mid-run, from a
+    state no model of the base predicts.
+    """
     domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # for the probe below
     env = child_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
@@ -70,17 +75,26 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
         started.append(proc)
         return proc
 
+    probe = _Probe(domain)
     try:
-        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '8')
+        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '9')
         start('icm_controller', '--ros-args', '--params-file', CONFIG)
         # the controller's first cycle (its reset from the measured wheels) comes with the
-        # base's first joint_states: the base starts once the recorder takes cycle_inputs
-        assert _wait_for_subscriber(domain, '/cycle_inputs', 20.0), _log(recorder)
-        start('fake_base', '--ros-args', '--params-file', CONFIG)
-        start('scenario_player', '--ros-args', '-p', 'scenario:=fig8', '-p', 'duration:=3.0')
+        # base's first joint_states: the base starts once the recorder takes every topic
+        assert probe.wait(probe.recorder_ready, 20.0), _log(recorder)
+        base = start('fake_base', '--ros-args', '--params-file', CONFIG)
+        start('scenario_player', '--ros-args', '-p', 'scenario:=fig8', '-p', 'duration:=5.0')
+        assert probe.wait(lambda: probe.commands >= 30, 20.0), _log(base)
+        base.send_signal(signal.SIGSTOP)                 # no joint_states for 1 s (20 cycles)
+        stopped_at = probe.commands
+        try:
+            assert probe.wait(lambda: probe.commands >= stopped_at + 20, 10.0)
+        finally:
+            base.send_signal(signal.SIGCONT)
         recorder.wait(timeout=60)
         assert recorder.returncode == 0, _log(recorder)
     finally:
+        probe.close()
         for proc in reversed(started):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -91,6 +105,9 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
                 proc.kill()
                 proc.wait()
             proc.log.close()                             # type: ignore[attr-defined]
+    events = [msg.header.frame_id for topic, _, _, _, msg in BagReader(bag).decoded(
+        '/cycle_inputs')]
+    assert events.count('reseed') == 2, events           # start-up, feedback back
     report = check_run(bag)
     assert report.method == 'cycle inputs'
     assert report.cycles >= 50, report.lines()
@@ -126,25 +143,53 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
     assert f'first difference: {bad.first_difference}' in bad.lines()
 
 
-def _wait_for_subscriber(domain: int, topic: str, timeout: float) -> bool:
-    """Wait (monotonic deadline) until something on the domain subscribes to topic."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.signals import SignalHandlerOptions
-    context = Context()
-    rclpy.init(args=[], context=context, domain_id=domain,
-               signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = rclpy.create_node('check_runs_probe', context=context,
-                                 start_parameter_services=False)
+class _Probe:
+    """A node of the test on the run's domain: counts wheel_commands, reads the graph."""
+
+    def __init__(self, domain: int) -> None:
+        """Start a context and a node (discovery on localhost)."""
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+        from trajectory_msgs.msg import JointTrajectory
+        from cob_icm_controller.ros.runtime import QOS
+        self.context = Context()
+        rclpy.init(args=[], context=self.context, domain_id=domain,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node('check_runs_probe', context=self.context,
+                                      start_parameter_services=False)
+        self.commands = 0
+        self.node.create_subscription(JointTrajectory, '/wheel_commands', self._count, QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+
+    def _count(self, _msg: object) -> None:
+        self.commands += 1
+
+    def recorder_ready(self) -> bool:
+        """Return whether every topic icm_controller publishes has a second subscriber."""
+        topics = [name for name, _ in self.node.get_topic_names_and_types()
+                  if name in ('/wheel_commands', '/icm_state', '/cycle_inputs')]
+        return '/wheel_commands' in topics and all(
+            self.node.count_subscribers(t) >= (2 if t == '/wheel_commands' else 1)
+            for t in topics)
+
+    def wait(self, condition, timeout: float) -> bool:
+        """Spin until condition() holds or the monotonic deadline passes."""
         deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if node.count_subscribers(topic) > 0:
-                return True
-            time.sleep(0.05)        # the graph is polled; nothing to wait on
-        return False
-    finally:
-        rclpy.try_shutdown(context=context)
+        while not condition():
+            if time.monotonic() > deadline:
+                return False
+            self.executor.spin_once(timeout_sec=0.05)
+        return True
+
+    def close(self) -> None:
+        """Release the node and the context."""
+        import rclpy
+        self.executor.shutdown(timeout_sec=0.1)
+        self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
 
 def _log(proc: subprocess.Popen) -> str:
