@@ -3,6 +3,7 @@ failing its CRC, an unreadable metadata.yaml -- through info, plot and replay --
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 from pathlib import Path
@@ -12,6 +13,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
 from bagcli_testlib import child_env, run_commands, write_sim_run
+from cob_icm_controller.bag.commands import main
 
 
 @pytest.fixture(scope='module')
@@ -56,53 +58,64 @@ def bags(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     return {'good': good, 'wrong schema': wrong, 'crc': crc, 'bad yaml': yaml_bag}
 
 
-def _run(args: list[str]):
-    """Run the bag commands in a process of their own."""
-    return run_commands(args, env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'))
+def _run(args: list[str], capsys: pytest.CaptureFixture, caplog: pytest.LogCaptureFixture
+         ) -> tuple[int, list[str]]:
+    """Run the bag commands in this process; return (status, stderr and warning lines)."""
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger='cob_icm_controller.bag'):
+        status = main(args)
+    err = capsys.readouterr().err
+    assert 'Traceback' not in err
+    return status, [r.getMessage() for r in caplog.records] + err.splitlines()
 
 
-def test_good_bag_says_nothing(bags: dict[str, Path], tmp_path: Path) -> None:
-    """The undamaged run: info and plot exit 0 with nothing on stderr."""
+def test_good_bag_says_nothing(bags: dict[str, Path], tmp_path: Path, capsys, caplog) -> None:
+    """The undamaged run: info and plot exit 0 with nothing to say."""
     for args in (['info', str(bags['good'])], ['plot', str(bags['good']), '-o',
                                                str(tmp_path / 'f')]):
-        result = _run(args)
-        assert result.returncode == 0 and result.stderr == '', result
+        assert _run(args, capsys, caplog) == (0, [])
 
 
-def test_schema_text_of_another_type(bags: dict[str, Path], tmp_path: Path) -> None:
+def test_schema_text_of_another_type(bags: dict[str, Path], tmp_path: Path, capsys,
+                                     caplog) -> None:
     """info warns in one line; plot and replay --check refuse in one line (status 1)."""
-    result = _run(['info', str(bags['wrong schema'])])
-    assert result.returncode == 0, result
-    lines = result.stderr.splitlines()
-    assert len(lines) == 1 and lines[0].startswith('warning: '), result.stderr
+    status, lines = _run(['info', str(bags['wrong schema'])], capsys, caplog)
+    assert status == 0 and len(lines) == 1 and lines[0].startswith('warning: '), lines
     assert '/wheel_commands' in lines[0] and 'trajectory_msgs/msg/JointTrajectory' in lines[0]
     for args in (['plot', str(bags['wrong schema']), '-o', str(tmp_path / 'f')],
                  ['replay', '--check', str(bags['wrong schema'])]):
-        result = _run(args)
-        assert result.returncode == 1, result
-        error = [line for line in result.stderr.splitlines() if ': error: ' in line]
-        assert len(error) == 1 and 'cannot be trusted' in error[0], result.stderr
-        assert 'Traceback' not in result.stderr
+        status, lines = _run(args, capsys, caplog)
+        errors = [line for line in lines if ': error: ' in line]
+        assert status == 1 and len(errors) == 1, lines
+        assert 'cannot be trusted' in errors[0]
 
 
-def test_chunk_failing_its_crc(bags: dict[str, Path], tmp_path: Path) -> None:
+def test_chunk_failing_its_crc(bags: dict[str, Path], tmp_path: Path, capsys, caplog) -> None:
     """info, plot and replay --check: one error line naming the damaged chunk, status 1."""
     for args in (['info', str(bags['crc'])],
                  ['plot', str(bags['crc']), '-o', str(tmp_path / 'f')],
                  ['replay', '--check', str(bags['crc'])]):
-        result = _run(args)
-        assert result.returncode == 1, (args, result)
-        assert result.stderr.count('\n') == 1 and 'damaged chunk' in result.stderr, result
-        assert 'crc' in result.stderr.lower()
+        status, lines = _run(args, capsys, caplog)
+        assert status == 1 and len(lines) == 1, (args, lines)
+        assert 'damaged chunk' in lines[0] and 'crc' in lines[0].lower()
 
 
-def test_unreadable_metadata_yaml(bags: dict[str, Path], tmp_path: Path) -> None:
+def test_unreadable_metadata_yaml(bags: dict[str, Path], tmp_path: Path, capsys,
+                                  caplog) -> None:
     """Everything is read from the .mcap file, and one warning line says metadata.yaml."""
     for args in (['info', str(bags['bad yaml'])],
                  ['plot', str(bags['bad yaml']), '-o', str(tmp_path / 'f')]):
-        result = _run(args)
-        assert result.returncode == 0, (args, result)
-        lines = result.stderr.splitlines()
-        assert len(lines) == 1 and lines[0].startswith('warning: '), result.stderr
-        assert 'metadata.yaml' in lines[0] and 'unreadable' in lines[0]
+        status, lines = _run(args, capsys, caplog)
+        assert status == 0 and len(lines) == 1, (args, lines)
+        assert lines[0].startswith('warning: ') and 'metadata.yaml is unreadable' in lines[0]
     assert (tmp_path / 'f').is_dir() and any((tmp_path / 'f').iterdir())
+
+
+def test_warning_reaches_stderr_of_a_real_process(bags: dict[str, Path]) -> None:
+    """Without a logging setup the warning is one plain line on stderr; exit 0."""
+    result = run_commands(['info', str(bags['bad yaml'])],
+                          env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'))
+    assert result.returncode == 0, result
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith('warning: '), result.stderr
+    assert 'metadata.yaml' in lines[0] and 'Files:' in result.stdout
