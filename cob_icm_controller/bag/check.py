@@ -268,7 +268,7 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
 def _cycle_inputs(path: Any, topic: str, joints: list[str]) -> list[tuple] | None:
     """Return (stamp ns, event, positions, velocities) per recorded cycle, None without any."""
     from .reader import BagReader
-    reader = BagReader(path, log_problems=False)
+    reader = BagReader(path, log_problems=False, log_warnings=False)  # said by load_run
     if not any(t.name == topic and t.type == 'sensor_msgs/msg/JointState'
                for t in reader.topic_info()):
         return None
@@ -440,7 +440,8 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
     if js_compared:
         information['joint_states positions'] = js_pos
         information['joint_states velocities'] = js_vel
-    notes = []
+    notes = [f'no {run.namespace}/{CYCLE_INPUTS} recorded: recomputed as a closed loop '
+             'through the plant, exact only for a lockstep run (demo --fast, a simulation)']
     if result['duplicates']:
         notes.append(f"{result['duplicates']} wheel_commands sharing a cycle's slot left out "
                      '(e.g. the rest command at shutdown)')

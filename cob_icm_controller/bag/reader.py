@@ -441,8 +441,13 @@ class BagReader:
     (logger ``cob_icm_controller.bag.reader``, shown on stderr without a logging setup).
     """
 
-    def __init__(self, path: str | os.PathLike[str], *, log_problems: bool = True) -> None:
-        """Open the bag and read its index (or recover it from the records)."""
+    def __init__(self, path: str | os.PathLike[str], *, log_problems: bool = True,
+                 log_warnings: bool = True) -> None:
+        """Open the bag and read its index (or recover it from the records).
+
+        ``log_problems`` and ``log_warnings`` say whether `problems` and `warnings` are
+        logged (off for a second reader of the same bag, or a caller that shows them).
+        """
         try:
             self._open(Path(os.fspath(path)))
         except BagError:
@@ -458,7 +463,8 @@ class BagReader:
                     self._warnings.append(
                         f"topic '{channel.topic}' ({channel.type_name}): {why}; its messages "
                         'cannot be decoded as that type')
-        for line in self._warnings + (self.problems if log_problems else []):
+        said = (self._warnings if log_warnings else []) + (self.problems if log_problems else [])
+        for line in said:
             _log.warning('warning: %s', line)
 
     def _open(self, path: Path) -> None:
