@@ -423,6 +423,7 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
     recorded = run.wheel_commands
     index = result['index']
     differences: dict[str, float] = {}
+    first: tuple[int, str] | None = None
     for what, plural in (('position', 'positions'), ('velocity', 'velocities'),
                          ('acceleration', 'accelerations')):
         theirs = getattr(recorded, what)
@@ -431,6 +432,12 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
         diff = np.abs(result[what] - theirs[index])
         differences[f'steer {plural}'] = float(diff[:, :n].max())
         differences[f'drive {plural}'] = float(diff[:, n:].max())
+        over = np.argwhere(~(diff <= tolerance))
+        if len(over) and (first is None or over[0][0] < first[0]):
+            k, i = int(over[0][0]), int(over[0][1])
+            first = (k, f"cycle {k} at {(result['cycle_ns'][k] - result['cycle_ns'][0]) * 1e-9:.3f}"
+                     f" s, {'steer' if i < n else 'drive'} {what} of {joints[i]}: recomputed "
+                     f'{result[what][k, i]:.9g}, recorded {theirs[index][k, i]:.9g}')
     information: dict[str, float] = {}
     for name in ('icm_state', 'icm_target'):
         value = _series_difference(getattr(run, name), result['cycle_ns'], result[name])
@@ -458,4 +465,4 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
                        differences=differences, information=information, inputs=inputs,
                        skipped_duplicates=result['duplicates'],
                        missing_cycles=result['missing'], controller=settings.controller,
-                       notes=notes)
+                       notes=notes, first_difference=first[1] if first else '')

@@ -50,9 +50,11 @@ def test_perturbed_wheel_commands_fail_the_check(tmp_path, capsys):
     assert report.differences['steer velocities'] == pytest.approx(1e-4, rel=1e-6)
     assert report.differences['drive velocities'] < 1e-9   # the rest of the run still matches
     assert not report.ok
+    assert report.first_difference.startswith(
+        'cycle 40 at 2.000 s, steer velocity of br_caster_rotation_joint: ')
     assert main(['replay', '--check', str(path)]) == 1
     captured = capsys.readouterr()
-    assert 'MISMATCH' in captured.out
+    assert 'MISMATCH' in captured.out and 'first difference: cycle 40 at' in captured.out
     assert captured.err.count('\n') == 1
     assert 'differ from the recorded ones by 1.000e-04' in captured.err
     assert main(['replay', '--check', '--tolerance', '1e-3', str(path)]) == 0
