@@ -25,7 +25,7 @@ from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk
+from mcap.stream_reader import breakup_chunk, get_chunk_data_stream
 
 from .schema import BagError, message_class
 
@@ -100,6 +100,8 @@ class _McapFile:
     # recovered files only: (first log time, offset) of each intact chunk, loose messages
     chunks: list[tuple[int, int]] = field(default_factory=list)
     loose: list[tuple[int, int, int, bytes]] = field(default_factory=list)
+    # complete files only: offsets of the chunks the summary indexes
+    indexed_chunks: list[int] = field(default_factory=list)
 
     def add_schema(self, schema: Any) -> None:
         """Register a Schema record (the first of an id counts)."""
@@ -210,6 +212,7 @@ def _read_summary(mfile: _McapFile, reader: SeekingReader, handle: Any,
                 or any(int(k) not in mfile.channels for k in index.message_index_offsets)):
             return False
         mfile.compressions.add(index.compression or 'none')
+    mfile.indexed_chunks = sorted(index.chunk_start_offset for index in summary.chunk_indexes)
     mfile.counts = counts
     if statistics.message_count:
         mfile.start = statistics.message_start_time
@@ -746,13 +749,32 @@ class BagReader:
                            ) from None
 
     def verify(self) -> None:
-        """Read every message of the complete files (chunk CRCs checked).
+        """Read every chunk of the complete files and check its CRC.
 
         Raises BagError at the first damaged chunk: a chunk whose bytes fail their CRC
         cannot be trusted.  (A recovered file's chunks were checked by its scan.)
         """
-        for _ in self._records(None, check_schemas=False):
-            pass
+        for mfile in self._files:
+            if mfile.recovered or not mfile.indexed_chunks:
+                continue
+            offset = mfile.indexed_chunks[0]
+            try:
+                with open(mfile.path, 'rb') as handle:
+                    for offset in mfile.indexed_chunks:
+                        opcode, body = _record_at(handle, offset, mfile.size)
+                        if opcode != Opcode.CHUNK:
+                            raise _Corrupt('the summary points at no chunk')
+                        chunk = _parse(Chunk, body)
+                        if chunk.uncompressed_size > _MAX_CHUNK_BYTES:
+                            raise _Corrupt(f'chunk claims {chunk.uncompressed_size} bytes')
+                        get_chunk_data_stream(chunk, validate_crc=True)
+            except _Corrupt as err:
+                raise BagError(f"damaged chunk at byte {offset} of '{mfile.path}': {err}"
+                               ) from None
+            except Exception as err:
+                reason = ' '.join(str(err).split()) or type(err).__name__
+                raise BagError(f"damaged chunk at byte {offset} of '{mfile.path}': {reason}"
+                               ) from None
 
     def messages(self, topics: Iterable[str] | str | None = None
                  ) -> Iterator[tuple[str, str, int, int, bytes]]:
