@@ -53,6 +53,7 @@ def test_realtime_demo_checks_clean(realtime_bag: Path) -> None:
     assert report.max_difference == 0.0
 
 
+@pytest.mark.multiprocess
 def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
                                        ) -> None:
     """icm_controller, fake_base, scenario_player and `cob-icm record -a`, four processes.
