@@ -7,11 +7,13 @@ from .direct import DirectController
 from .paper import PaperController
 from .gains import SphereGains
 from .sphere import SphereController
+from .tempo import TempoController
 
 CONTROLLERS = {
     'paper': PaperController,
     'direct': DirectController,
     'sphere': SphereController,
+    'tempo': TempoController,
 }
 
 
@@ -27,4 +29,5 @@ def make_controller(name: str, model, config: ControllerConfig | None = None,
 
 
 __all__ = ['CONTROLLERS', 'Controller', 'ControllerConfig', 'DirectController',
-           'PaperController', 'RhoControl', 'SphereController', 'SphereGains', 'make_controller']
+           'PaperController', 'RhoControl', 'SphereController', 'SphereGains', 'TempoController',
+           'make_controller']
