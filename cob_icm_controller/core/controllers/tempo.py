@@ -32,7 +32,7 @@ from ..icm import twist_to_icm
 from .common import Controller
 
 #: grid cells of s per plan
-GRID = 48
+GRID = 64
 #: fraction of each rate and acceleration limit the plan uses
 MARGIN = 0.95
 
@@ -99,10 +99,9 @@ class TempoController(Controller):
         self._drive_angle = np.asarray(state.drive_angle, dtype=float).tolist()
         self._x = [0.0, 0.0, 0.0]
         self._time = 0.0                 # s since the plan began
-        self._align = None               # per wheel bang-bang moves at rest, or None
-        self._align_end = 0.0
-        self._line = None                # the twist line and its time table, or None
-        self._line_end = 0.0
+        # the plan: segments (kind, data, start, end) in time order, 'align' (per wheel
+        # bang-bang moves at rest) or 'line' (a twist line and its time table)
+        self._segments = []
         self._hold = ([0.0, 0.0, 0.0], list(self._angle), [0.0] * n)   # X, angle, drive
         self._key = None
 
@@ -131,93 +130,93 @@ class TempoController(Controller):
         """Return the plan at ``t``: (X, X_dot, angle, steer rate, steer accel, drive rate,
         drive accel), lists."""
         n = self.model.n
-        if self._align is not None and t < self._align_end:
-            out = [_bang_bang_at(p, t) for p in self._align]
+        for kind, data, start, end in self._segments:
+            if t < end:
+                break
+        else:
+            x, angle, drive = self._hold
+            z = [0.0] * n
+            return list(x), [0.0] * 3, list(angle), z, list(z), list(drive), list(z)
+        tau = max(t - start, 0.0)
+        if kind == 'align':
+            out = [_bang_bang_at(p, tau) for p in data]
             rate = [o[1] for o in out]
             acc = [o[2] for o in out]
             h = self.h
             return ([0.0] * 3, [0.0] * 3, [o[0] for o in out], rate, acc,
                     [h * v for v in rate], [h * a for a in acc])
-        line = self._line
-        if line is None or t >= self._line_end:
-            x, angle, drive = self._hold
-            z = [0.0] * n
-            return list(x), [0.0] * 3, list(angle), z, list(z), list(drive), list(z)
-        x0, dx, ux, uy, vx0, vy0, dvx, dvy, sign, base, s_grid, sig, t_grid = line
-        tau = t - self._align_end
+        s_grid, sig, t_grid = data[-3:]
         k = max(0, min(bisect_right(t_grid, tau) - 1, len(s_grid) - 2))
         ds = s_grid[k + 1] - s_grid[k]
         sig_dot = (sig[k + 1] ** 2 - sig[k] ** 2) / (2.0 * ds)
         u = tau - t_grid[k]
         s = min(s_grid[k] + sig[k] * u + 0.5 * sig_dot * u * u, 1.0)
         sigma = max(sig[k] + sig_dot * u, 0.0)
-        return self._on_line(line, s, sigma, sig_dot)
+        return self._on_line(data, s, sigma, sig_dot)
 
-    def _on_line(self, line, s, sigma, sig_dot):
-        x0, dx, ux, uy, vx0, vy0, dvx, dvy, sign, base, *_ = line
-        x = [x0[i] + s * dx[i] for i in range(3)]
-        xd = [sigma * dx[i] for i in range(3)]
-        angle, rate, acc, drive, dacc = [], [], [], [], []
-        h, r, dw = self.h, self._r, self._dw
-        w, dw_ = x[2] / self._d, dx[2] / self._d
+    def _wheel_terms(self, line, s):
+        """Yield per wheel (angle, beta', beta'', D, D') at s: the steering angle and its
+        first two derivatives in s, the drive rate at rest of the path and its derivative."""
+        x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, base, *_ = line
+        h, r, dw, d = self.h, self._r, self._dw, self._d
+        w = (x0[2] + s * (xa[2] + s * xb[2])) / d
+        w1 = (xa[2] + 2.0 * s * xb[2]) / d
         for i in range(len(sign)):
-            vx, vy = vx0[i] + s * dvx[i], vy0[i] + s * dvy[i]
-            cross0 = vx0[i] * dvy[i] - vy0[i] * dvx[i]
-            speed2 = vx * vx + vy * vy
-            speed = math.sqrt(speed2)
-            dot = vx * dvx[i] + vy * dvy[i]
-            if speed2 > 1e-18:
-                b1 = cross0 / speed2
-                b2 = -2.0 * cross0 * dot / (speed2 * speed2)
-                dspeed = dot / speed
-            else:
-                b1 = b2 = 0.0
-                dspeed = math.hypot(dvx[i], dvy[i])
-            if speed2 <= 1e-18:
-                # on the axis's zero (a start from rest, a stop): the direction it leaves
-                # along or arrives from, not the rounding error's
-                vx, vy = (dvx[i], dvy[i]) if s < 0.5 else (-dvx[i], -dvy[i])
-            angle.append(base[i] + math.atan2(ux[i] * vy - uy[i] * vx,
-                                              ux[i] * vx + uy[i] * vy))
-            rate.append(b1 * sigma)
-            a = b2 * sigma * sigma + b1 * sig_dot
-            acc.append(a)
-            drive.append((sign[i] * speed - dw * w) / r + h * b1 * sigma)
-            dacc.append((sign[i] * dspeed - dw * dw_) / r * sigma + h * a)
-        return x, xd, angle, rate, acc, drive, dacc
-
-    def _coefficients(self, line, s):
-        """Return per motor (cap, terms): the rate cap on sigma and (alpha, gamma, b) of
-        accel = alpha sigma^2 + gamma sigma + b sigma_dot, at s."""
-        x0, dx, ux, uy, vx0, vy0, dvx, dvy, sign, *_ = line
-        h, r, dw = self.h, self._r, self._dw
-        w = (x0[2] + s * dx[2]) / self._d
-        dw_ = dx[2] / self._d
-        cap = math.inf
-        terms = []
-        s_acc, d_acc = self.s_acc, self.d_acc
-        for i in range(len(sign)):
-            vx, vy = vx0[i] + s * dvx[i], vy0[i] + s * dvy[i]
-            cross0 = vx0[i] * dvy[i] - vy0[i] * dvx[i]
+            vx = vx0[i] + s * (avx[i] + s * bvx[i])
+            vy = vy0[i] + s * (avy[i] + s * bvy[i])
+            v1x, v1y = avx[i] + 2.0 * s * bvx[i], avy[i] + 2.0 * s * bvy[i]
             speed2 = vx * vx + vy * vy
             if speed2 > 1e-18:
                 speed = math.sqrt(speed2)
-                dot = vx * dvx[i] + vy * dvy[i]
-                b1 = cross0 / speed2
-                b2 = -2.0 * cross0 * dot / (speed2 * speed2)
-                dspeed = dot / speed
+                cross1 = vx * v1y - vy * v1x
+                dot1 = vx * v1x + vy * v1y
+                b1 = cross1 / speed2
+                b2 = (2.0 * (vx * bvy[i] - vy * bvx[i]) / speed2
+                      - 2.0 * cross1 * dot1 / (speed2 * speed2))
+                dspeed = dot1 / speed
+                ax, ay = vx, vy
             else:
-                speed, b1, b2, dspeed = 0.0, 0.0, 0.0, math.hypot(dvx[i], dvy[i])
+                # on the axis's zero (a start from rest, a stop): the direction it leaves
+                # along or arrives from, not the rounding error's
+                speed, b1, b2, dspeed = 0.0, 0.0, 0.0, math.hypot(v1x, v1y)
+                ax, ay = (v1x, v1y) if s < 0.5 else (-v1x, -v1y)
+            angle = base[i] + math.atan2(ux[i] * ay - uy[i] * ax, ux[i] * ax + uy[i] * ay)
+            yield (angle, b1, b2, (sign[i] * speed - dw * w) / r,
+                   (sign[i] * dspeed - dw * w1) / r)
+
+    def _on_line(self, line, s, sigma, sig_dot):
+        """Return the wheel states on the path at s, moving at sigma, sigma_dot."""
+        x0, xa, xb = line[0], line[1], line[2]
+        x = [x0[i] + s * (xa[i] + s * xb[i]) for i in range(3)]
+        xd = [sigma * (xa[i] + 2.0 * s * xb[i]) for i in range(3)]
+        angle, rate, acc, drive, dacc = [], [], [], [], []
+        h = self.h
+        for a, b1, b2, d0, d1 in self._wheel_terms(line, s):
+            angle.append(a)
+            rate.append(b1 * sigma)
+            steer_acc = b2 * sigma * sigma + b1 * sig_dot
+            acc.append(steer_acc)
+            drive.append(d0 + h * b1 * sigma)
+            dacc.append(d1 * sigma + h * steer_acc)
+        return x, xd, angle, rate, acc, drive, dacc
+
+    def _coefficients(self, line, s):
+        """Return (cap, terms) at s: the rate cap on sigma and per motor (alpha, gamma, b,
+        limit) of accel = alpha sigma^2 + gamma sigma + b sigma_dot."""
+        h = self.h
+        cap = math.inf
+        terms = []
+        s_rate, d_rate, s_acc, d_acc = self.s_rate, self.d_rate, self.s_acc, self.d_acc
+        for _, b1, b2, d0, d1 in self._wheel_terms(line, s):
             if abs(b1) > 1e-12:
-                cap = min(cap, self.s_rate / abs(b1))
-            d0 = (sign[i] * speed - dw * w) / r
+                cap = min(cap, s_rate / abs(b1))
             e = h * b1
             if e > 1e-12:
-                cap = min(cap, max(self.d_rate - d0, 0.0) / e)
+                cap = min(cap, max(d_rate - d0, 0.0) / e)
             elif e < -1e-12:
-                cap = min(cap, max(self.d_rate + d0, 0.0) / -e)
+                cap = min(cap, max(d_rate + d0, 0.0) / -e)
             terms.append((b2, 0.0, b1, s_acc))
-            terms.append((h * b2, (sign[i] * dspeed - dw * dw_) / r, e, d_acc))
+            terms.append((h * b2, d1, e, d_acc))
         return cap, terms
 
     def _feasible_cap(self, cap, terms):
@@ -253,23 +252,67 @@ class TempoController(Controller):
                 return math.nan, math.nan        # too fast here whatever sigma_dot
         return lo, hi
 
-    def _plan_line(self, x0, x1, angle, sigma0):
-        dx = [x1[i] - x0[i] for i in range(3)]
+    def _passes(self, coeffs, caps, sigma0, ds):
+        """Return sigma on the grid: the backward pass from rest at the end and the forward
+        pass from sigma0, each as hard as the limits at the point it starts a cell from."""
+        bounds = self._bounds
+        m = len(caps) - 1
+        # the classic passes: backward from rest at the end decelerating as hard as the
+        # cell's end allows, forward from sigma0 accelerating as hard as its start allows
+        back = [0.0] * (m + 1)
+        for k in range(m - 1, -1, -1):
+            lo = bounds(coeffs[k + 1][1], back[k + 1])[0]
+            lo = lo if lo <= 0.0 else 0.0
+            back[k] = min(caps[k], math.sqrt(back[k + 1] ** 2 - 2.0 * lo * ds))
+        sig = [min(max(sigma0, 0.0), back[0], caps[0])]
+        for k in range(m):
+            hi = bounds(coeffs[k][1], sig[k])[1]
+            hi = hi if hi == hi else 0.0
+            sig.append(min(back[k + 1], caps[k + 1],
+                           math.sqrt(max(sig[k] ** 2 + 2.0 * hi * ds, 0.0))))
+        sig[m] = 0.0
+        return sig
+
+    def _worst_cells(self, line, s_grid, sig, ds):
+        """Return (cell, factor) for the cells whose middle breaks a motor limit."""
+        out = []
+        limits = (self.s_rate / MARGIN, self.s_acc / MARGIN, self.d_rate / MARGIN,
+                  self.d_acc / MARGIN)
+        for k in range(len(sig) - 1):
+            sig_dot = (sig[k + 1] ** 2 - sig[k] ** 2) / (2.0 * ds)
+            sigma = math.sqrt(max(0.5 * (sig[k] ** 2 + sig[k + 1] ** 2), 0.0))
+            _, _, _, rate, acc, drive, dacc = self._on_line(
+                line, 0.5 * (s_grid[k] + s_grid[k + 1]), sigma, sig_dot)
+            ratio = max(max(map(abs, rate)) / limits[0], max(map(abs, acc)) / limits[1],
+                        max(map(abs, drive)) / limits[2], max(map(abs, dacc)) / limits[3])
+            if ratio > 1.0:
+                out.append((k, min(0.97, 1.0 / math.sqrt(ratio))))
+        return out
+
+    def _plan_line(self, x0, x1, angle, sigma0, x0_dot=None):
+        """Plan the path from twist x0 to x1: straight, or (given the twist's rate of change
+        x0_dot and sigma0 > 0) the quadratic leaving x0 along x0_dot / sigma0, so that every
+        wheel's steering and drive rates go on without a jump."""
+        n = self.model.n
+        if x0_dot is not None and sigma0 > 0.0:
+            xa = [v / sigma0 for v in x0_dot]
+            xb = [x1[i] - x0[i] - xa[i] for i in range(3)]
+        else:
+            xa = [x1[i] - x0[i] for i in range(3)]
+            xb = [0.0, 0.0, 0.0]
         vx0, vy0 = self._axis(x0)
-        vx1, vy1 = self._axis(x1)
-        n = len(vx0)
-        dvx = [vx1[i] - vx0[i] for i in range(n)]
-        dvy = [vy1[i] - vy0[i] for i in range(n)]
+        avx, avy = self._axis(xa)
+        bvx, bvy = self._axis(xb)
         ux, uy, sign = [], [], []
         for i in range(n):
             if math.hypot(vx0[i], vy0[i]) > 1e-9:
                 a, b = vx0[i], vy0[i]
             else:
-                a, b = dvx[i], dvy[i]
+                a, b = avx[i], avy[i]
             ux.append(a)
             uy.append(b)
             sign.append(1.0 if math.cos(angle[i] - math.atan2(b, a)) >= 0.0 else -1.0)
-        line = [x0, dx, ux, uy, vx0, vy0, dvx, dvy, sign, list(angle)]
+        line = [x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, list(angle)]
         m = GRID
         s_grid = [k / m for k in range(m + 1)]
         ds = 1.0 / m
@@ -277,88 +320,88 @@ class TempoController(Controller):
         caps = [self._feasible_cap(cap, terms) for cap, terms in coeffs]
         bounds = self._bounds
 
-        def reach(k, k_next, sigma, top, low_end):
-            """Return the sigma at grid point k_next reached from sigma at k by the constant
-            sigma_dot that meets the limits at both ends: the largest (smallest when
-            low_end) within [0, top], by bisection."""
-            lo, hi = bounds(coeffs[k][1], sigma)
-            if lo != lo:
-                lo = hi = 0.0
-            sign = 1.0 if k_next > k else -1.0
-            a_hi = hi if sign > 0 else -lo            # sigma^2 grows by 2 a ds at most
-            a_lo = lo if sign > 0 else -hi
-            best = min(top, math.sqrt(max(sigma * sigma + 2.0 * a_hi * ds, 0.0)))
-            floor = min(best, math.sqrt(max(sigma * sigma + 2.0 * a_lo * ds, 0.0)))
-
-            def ok(c):
-                acc = sign * (c * c - sigma * sigma) / (2.0 * ds)
-                lo2, hi2 = bounds(coeffs[k_next][1], c)
-                return lo2 - 1e-9 <= acc <= hi2 + 1e-9
-
-            if ok(best):
-                return best
-            low, high = floor, best
-            if not ok(low):
-                return low
-            for _ in range(10):
-                mid = 0.5 * (low + high)
-                if ok(mid):
-                    low = mid
-                else:
-                    high = mid
-            return low
-
-        back = [0.0] * (m + 1)
-        for k in range(m - 1, -1, -1):
-            back[k] = reach(k + 1, k, back[k + 1], caps[k], False)
-        sig = [min(max(sigma0, 0.0), back[0], caps[0])]
-        for k in range(m):
-            sig.append(reach(k, k + 1, sig[k], min(back[k + 1], caps[k + 1]), False))
-        sig[m] = 0.0
+        for _ in range(6):
+            sig = self._passes(coeffs, caps, sigma0, ds)
+            # the limits hold at the grid points; between them the motors' terms change:
+            # where a cell's middle breaks a limit, slow that cell down and plan again
+            worst = self._worst_cells(line, s_grid, sig, ds)
+            if not worst:
+                break
+            for cell, factor in worst:
+                caps[cell] *= factor
+                caps[cell + 1] *= factor
         t_grid = [0.0]
         for k in range(m):
             t_grid.append(t_grid[-1] + 2.0 * ds / max(sig[k] + sig[k + 1], 1e-9))
         line += [s_grid, sig, t_grid]
         return line, t_grid[-1]
 
+    def _from_rest(self, angle, rate, target_x, start):
+        """Return the segments of a start from rest at ``start`` (s): the wheels turned at
+        rest to the line's directions, then the line; and the angles at its end."""
+        vx, vy = self._axis(target_x)
+        goals = []
+        for i, a in enumerate(angle):
+            if math.hypot(vx[i], vy[i]) < 1e-9:
+                goals.append(a)
+                continue
+            beta = math.atan2(vy[i], vx[i])
+            delta = (beta - a + math.pi) % (2.0 * math.pi) - math.pi
+            if abs(delta) > math.pi / 2:
+                delta -= math.copysign(math.pi, delta)
+            goals.append(a + delta)
+        moves = [_bang_bang(a, v, g, self.align_rate, self.align_acc)
+                 for a, v, g in zip(angle, rate, goals)]
+        align_end = start + max(p[3] + p[4] + p[5] for p in moves)
+        line, duration = self._plan_line([0.0, 0.0, 0.0], list(target_x), goals, 0.0)
+        return [('align', moves, start, align_end),
+                ('line', line, align_end, align_end + duration)]
+
+    def _continuing(self, x, xd, target_x, angle):
+        """Plan the path to target_x that leaves the twist x at its rate xd (see
+        :meth:`_plan_line`); sigma0 from the chord, lowered where the limits need it."""
+        chord = math.sqrt(sum((a - b) ** 2 for a, b in zip(x, target_x)))
+        speed = math.sqrt(sum(v * v for v in xd))
+        if speed < 1e-9:
+            return self._plan_line(x, target_x, angle, 0.0)
+        sigma0 = speed / chord
+        for _ in range(3):
+            line, duration = self._plan_line(x, target_x, angle, sigma0, xd)
+            start = line[-2][0]
+            if start >= sigma0 * (1.0 - 1e-9):
+                break
+            sigma0 = max(start, 1e-6 * sigma0)
+        return line, duration
+
     def _replan(self, target_x) -> None:
-        """Plan from the plan's state now to the new target twist."""
+        """Plan from the plan's state now to the new target twist.
+
+        From rest: turn, then the line.  Moving: the faster of the straight line and of
+        stopping along the line to rest, turning and starting again (the line through a
+        low twist turns every wheel quickly; at rest they turn freely).
+        """
         x, xd, angle, rate, _, drive, _ = self._sample(self._time)
         self._time = 0.0
-        self._align = None
-        self._align_end = 0.0
-        self._line = None
-        self._line_end = 0.0
-        rho0 = math.sqrt(sum(v * v for v in x))
+        target_x = list(target_x)
         if math.sqrt(sum((a - b) ** 2 for a, b in zip(x, target_x))) < 1e-12:
-            self._hold = (list(target_x), angle, drive)
+            self._segments = []
+            self._hold = (target_x, angle, drive)
             return
-        if rho0 < 1e-9:
-            # from rest: turn the wheels to the line's directions first, each on its own
-            vx, vy = self._axis(target_x)
-            goals = []
-            for i, a in enumerate(angle):
-                if math.hypot(vx[i], vy[i]) < 1e-9:
-                    goals.append(a)
-                    continue
-                beta = math.atan2(vy[i], vx[i])
-                delta = (beta - a + math.pi) % (2.0 * math.pi) - math.pi
-                if abs(delta) > math.pi / 2:
-                    delta -= math.copysign(math.pi, delta)
-                goals.append(a + delta)
-            self._align = [_bang_bang(a, v, g, self.align_rate, self.align_acc)
-                           for a, v, g in zip(angle, rate, goals)]
-            self._align_end = max(p[3] + p[4] + p[5] for p in self._align)
-            angle = goals
-            x = [0.0, 0.0, 0.0]
-            sigma0 = 0.0
+        if math.sqrt(sum(v * v for v in x)) < 1e-9:
+            segments = self._from_rest(angle, rate, target_x, 0.0)
         else:
-            dx = [target_x[i] - x[i] for i in range(3)]
-            sigma0 = max(0.0, sum(a * b for a, b in zip(xd, dx)) / sum(v * v for v in dx))
-        self._line, duration = self._plan_line(x, list(target_x), angle, sigma0)
-        self._line_end = self._align_end + duration
-        end = self._on_line(self._line, 1.0, 0.0, 0.0)
-        self._hold = (list(target_x), end[2], end[5])
+            line, duration = self._continuing(x, xd, target_x, angle)
+            segments = [('line', line, 0.0, duration)]
+            if any(abs(v) > 1e-12 for v in target_x):
+                stop, stop_time = self._continuing(x, xd, [0.0, 0.0, 0.0], angle)
+                if stop_time < duration:
+                    end = self._on_line(stop, 1.0, 0.0, 0.0)
+                    rest = self._from_rest(end[2], end[3], target_x, stop_time)
+                    if rest[-1][3] < duration:
+                        segments = [('line', stop, 0.0, stop_time)] + rest
+        self._segments = segments
+        end = self._on_line(segments[-1][1], 1.0, 0.0, 0.0)
+        self._hold = (target_x, end[2], end[5])
 
     # -------------------------------------------------------------- one cycle
     def step(self, target, measured: WheelState | None = None) -> WheelCommand:
