@@ -33,7 +33,7 @@ from .common import Controller
 
 #: grid cells of s per plan
 GRID = 64
-#: fraction of each rate and acceleration limit the plan uses
+#: fraction of each acceleration limit the plan uses
 MARGIN = 0.95
 
 
@@ -80,8 +80,10 @@ class TempoController(Controller):
         """Keep the limits (times the margin) and start at rest."""
         super().__init__(model, config, dt)
         c = model.config
-        self.s_rate, self.s_acc = c.max_steer_rate * MARGIN, c.max_steer_accel * MARGIN
-        self.d_rate, self.d_acc = c.max_drive_rate * MARGIN, c.max_drive_accel * MARGIN
+        # the rates to the limit (a target may need the full drive rate), the accelerations
+        # with a margin for what changes between the grid points
+        self.s_rate, self.s_acc = c.max_steer_rate, c.max_steer_accel * MARGIN
+        self.d_rate, self.d_acc = c.max_drive_rate, c.max_drive_accel * MARGIN
         self.h = model.coupling - model.d_w / model.r      # drive rate per steer rate
         # at rest a turning wheel drives its motor by h times the steering: both limits
         self.align_acc = min(self.s_acc, self.d_acc / abs(self.h)) if self.h else self.s_acc
@@ -155,8 +157,9 @@ class TempoController(Controller):
         return self._on_line(data, s, sigma, sig_dot)
 
     def _wheel_terms(self, line, s):
-        """Yield per wheel (angle, beta', beta'', D, D') at s: the steering angle and its
-        first two derivatives in s, the drive rate at rest of the path and its derivative."""
+        """Yield per wheel (direction, beta', beta'', D, D') at s: the axis velocity (or the
+        direction it leaves or reaches zero along), the steering angle's first two
+        derivatives in s, the drive rate at rest of the path and its derivative."""
         x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, base, *_ = line
         h, r, dw, d = self.h, self._r, self._dw, self._d
         w = (x0[2] + s * (xa[2] + s * xb[2])) / d
@@ -180,8 +183,7 @@ class TempoController(Controller):
                 # along or arrives from, not the rounding error's
                 speed, b1, b2, dspeed = 0.0, 0.0, 0.0, math.hypot(v1x, v1y)
                 ax, ay = (v1x, v1y) if s < 0.5 else (-v1x, -v1y)
-            angle = base[i] + math.atan2(ux[i] * ay - uy[i] * ax, ux[i] * ax + uy[i] * ay)
-            yield (angle, b1, b2, (sign[i] * speed - dw * w) / r,
+            yield ((ax, ay), b1, b2, (sign[i] * speed - dw * w) / r,
                    (sign[i] * dspeed - dw * w1) / r)
 
     def _on_line(self, line, s, sigma, sig_dot):
@@ -191,8 +193,13 @@ class TempoController(Controller):
         xd = [sigma * (xa[i] + 2.0 * s * xb[i]) for i in range(3)]
         angle, rate, acc, drive, dacc = [], [], [], [], []
         h = self.h
-        for a, b1, b2, d0, d1 in self._wheel_terms(line, s):
-            angle.append(a)
+        anchors = line[13]
+        k = min(int(s * GRID), GRID)
+        base, ref = anchors[k]
+        for i, ((ax, ay), b1, b2, d0, d1) in enumerate(self._wheel_terms(line, s)):
+            # the angle from the nearest grid point's, where it is known unwrapped
+            ux, uy = ref[i]
+            angle.append(base[i] + math.atan2(ux * ay - uy * ax, ux * ax + uy * ay))
             rate.append(b1 * sigma)
             steer_acc = b2 * sigma * sigma + b1 * sig_dot
             acc.append(steer_acc)
@@ -276,8 +283,7 @@ class TempoController(Controller):
     def _worst_cells(self, line, s_grid, sig, ds):
         """Return (cell, factor) for the cells whose middle breaks a motor limit."""
         out = []
-        limits = (self.s_rate / MARGIN, self.s_acc / MARGIN, self.d_rate / MARGIN,
-                  self.d_acc / MARGIN)
+        limits = (self.s_rate, self.s_acc / MARGIN, self.d_rate, self.d_acc / MARGIN)
         for k in range(len(sig) - 1):
             sig_dot = (sig[k + 1] ** 2 - sig[k] ** 2) / (2.0 * ds)
             sigma = math.sqrt(max(0.5 * (sig[k] ** 2 + sig[k + 1] ** 2), 0.0))
@@ -313,6 +319,17 @@ class TempoController(Controller):
             uy.append(b)
             sign.append(1.0 if math.cos(angle[i] - math.atan2(b, a)) >= 0.0 else -1.0)
         line = [x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, list(angle)]
+        # the steering angles unwrapped along the grid: (angles, directions) per grid point
+        anchors = []
+        angles = list(angle)
+        previous = [(u, v) for u, v in zip(ux, uy)]
+        for k in range(GRID + 1):
+            here = [t[0] for t in self._wheel_terms(line, k / GRID)]
+            angles = [a + math.atan2(p[0] * q[1] - p[1] * q[0], p[0] * q[0] + p[1] * q[1])
+                      for a, p, q in zip(angles, previous, here)]
+            anchors.append((angles, here))
+            previous = here
+        line.append(anchors)
         m = GRID
         s_grid = [k / m for k in range(m + 1)]
         ds = 1.0 / m
