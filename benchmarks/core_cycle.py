@@ -1,6 +1,6 @@
 """Cost of one control cycle of the core, per controller and wheel count.
 
-Run: ./run python benchmarks/core_cycle.py
+Run: ./run python benchmarks/core_cycle.py [--controllers a,b] [--wheels 4,8]
 Prints the median and p99 (us) of one controller step, measured on a random-target run of
 each controller for N = 4, 8, 16 and 64 wheels (on an ellipse, Care-O-bot 3 modules), and
 the plant's integration of one 50 ms cycle, all in one run.  For the controllers with a
@@ -8,6 +8,7 @@ pure-Python fast path (paper, direct) the last column is the same step done with
 (``step_numpy``, the code before the fast path), measured in the same run.
 """
 
+import argparse
 import math
 import time
 
@@ -52,11 +53,17 @@ def measure(name: str, base: BaseConfig, cycles: int = 1500, method: str = 'step
 
 def main() -> None:
     """Print the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--controllers', default=','.join(sorted(CONTROLLERS)))
+    parser.add_argument('--wheels', default='4,8,16,64')
+    args = parser.parse_args()
+    names = [c for c in args.controllers.split(',') if c]
+    wheels = [int(n) for n in args.wheels.split(',') if n]
     print(f'{"controller":<10}{"wheels":>7}{"step median us":>16}{"step p99 us":>13}'
           f'{"plant median us":>17}{"vs paper N=4":>14}{"numpy step median us":>22}')
     reference = None
-    for name in sorted(CONTROLLERS):
-        for n in (4, 8, 16, 64):
+    for name in names:
+        for n in wheels:
             ctrl, plant = measure(name, layout(n))
             med = float(np.median(ctrl))
             if name == 'paper' and n == 4:

@@ -388,6 +388,15 @@ class TempoController(Controller):
             if start >= sigma0 * (1.0 - 1e-9):
                 break
             sigma0 = max(start, 1e-6 * sigma0)
+        # a curved path may bulge beyond the drive limits (where no sigma helps) or stall:
+        # then the straight line, whose twists stay within the limits of its two ends
+        limit = self.d_rate
+        bulge = any(abs(t[3]) > limit for k in range(GRID + 1)
+                    for t in self._wheel_terms(line, k / GRID))
+        if bulge or not duration < 60.0:
+            dx = [b - a for a, b in zip(x, target_x)]
+            sigma0 = max(0.0, sum(a * b for a, b in zip(xd, dx)) / (chord * chord))
+            line, duration = self._plan_line(x, target_x, angle, sigma0)
         return line, duration
 
     def _replan(self, target_x) -> None:
