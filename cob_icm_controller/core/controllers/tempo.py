@@ -286,11 +286,14 @@ class TempoController(Controller):
         limits = (self.s_rate, self.s_acc / MARGIN, self.d_rate, self.d_acc / MARGIN)
         for k in range(len(sig) - 1):
             sig_dot = (sig[k + 1] ** 2 - sig[k] ** 2) / (2.0 * ds)
-            sigma = math.sqrt(max(0.5 * (sig[k] ** 2 + sig[k + 1] ** 2), 0.0))
-            _, _, _, rate, acc, drive, dacc = self._on_line(
-                line, 0.5 * (s_grid[k] + s_grid[k + 1]), sigma, sig_dot)
-            ratio = max(max(map(abs, rate)) / limits[0], max(map(abs, acc)) / limits[1],
-                        max(map(abs, drive)) / limits[2], max(map(abs, dacc)) / limits[3])
+            ratio = 0.0
+            for f in (0.25, 0.5, 0.75):
+                sigma = math.sqrt(max((1.0 - f) * sig[k] ** 2 + f * sig[k + 1] ** 2, 0.0))
+                _, _, _, rate, acc, drive, dacc = self._on_line(
+                    line, (1.0 - f) * s_grid[k] + f * s_grid[k + 1], sigma, sig_dot)
+                ratio = max(ratio, max(map(abs, rate)) / limits[0],
+                            max(map(abs, acc)) / limits[1], max(map(abs, drive)) / limits[2],
+                            max(map(abs, dacc)) / limits[3])
             if ratio > 1.0:
                 out.append((k, min(0.97, 1.0 / math.sqrt(ratio))))
         return out
@@ -337,7 +340,7 @@ class TempoController(Controller):
         caps = [self._feasible_cap(cap, terms) for cap, terms in coeffs]
         bounds = self._bounds
 
-        for _ in range(6):
+        for _ in range(8):
             sig = self._passes(coeffs, caps, sigma0, ds)
             # the limits hold at the grid points; between them the motors' terms change:
             # where a cell's middle breaks a limit, slow that cell down and plan again
