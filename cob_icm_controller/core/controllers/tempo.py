@@ -421,12 +421,16 @@ class TempoController(Controller):
         else:
             line, duration = self._continuing(x, xd, target_x, angle)
             segments = [('line', line, 0.0, duration)]
+            # a path through the zero twist reverses every wheel's rolling there, which
+            # the per-wheel sign of a path cannot follow: such a path is a stop and a start
+            through_zero = min(math.sqrt(sum(v * v for v in self._on_line(
+                line, k / GRID, 0.0, 0.0)[0])) for k in range(1, GRID)) < 1e-6
             if any(abs(v) > 1e-12 for v in target_x):
                 stop, stop_time = self._continuing(x, xd, [0.0, 0.0, 0.0], angle)
-                if stop_time < duration:
+                if stop_time < duration or through_zero:
                     end = self._on_line(stop, 1.0, 0.0, 0.0)
                     rest = self._from_rest(end[2], end[3], target_x, stop_time)
-                    if rest[-1][3] < duration:
+                    if rest[-1][3] < duration or through_zero:
                         segments = [('line', stop, 0.0, stop_time)] + rest
         self._segments = segments
         end = self._on_line(segments[-1][1], 1.0, 0.0, 0.0)
