@@ -138,7 +138,8 @@ def reference_times(model: BaseModel, target_limited, steer_angle, steer_rate, d
     free = speed <= 1e-9                # the wheel may keep any angle: it only stops turning
     best = np.where(free, np.maximum(np.abs(w_s) / a_s, np.abs(spin - w_d) / a_d), best)
     total = best.max(axis=-1) + delay
-    return np.ceil(total / sample_period - 1e-9) * sample_period
+    # whole samples (rounded: the period from a log's time differences carries float noise)
+    return np.round(np.ceil(total / sample_period - 1e-9) * sample_period, 9)
 
 
 def _settle(model, twist, t_actual, target_limited, target_index, target_times,
