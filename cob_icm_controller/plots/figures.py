@@ -367,7 +367,8 @@ def sim_label(result) -> str:
     return f'{result.scenario.name}, {result.metrics["controller"]}'
 
 
-def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True) -> list[Path]:
+def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True,
+             label: str | None = None) -> list[Path]:
     """Write the figures of a :func:`cob_icm_controller.core.sim.simulate` result.
 
     With ``save_run`` the directory also gets ``run.npz`` (the arrays drawn) and
@@ -381,7 +382,7 @@ def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True) -> 
                        target=arrays['target'], icm=arrays['icm'],
                        steer_rate_cmd=arrays['steer_rate_cmd'], actual=actual,
                        error=arrays['error'], force=arrays['force'],
-                       velocity=arrays['velocity'], title=sim_label(result),
+                       velocity=arrays['velocity'], title=label or sim_label(result),
                        measured=measured, force_source='the controller (eq 18 + eq 19)')
     if save_run:
         save_sim_run(result, out_dir)

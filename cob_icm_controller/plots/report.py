@@ -152,11 +152,12 @@ def apply_settings(settings: list[str], base, cc, pc):
 
 
 # ----------------------------------------------------------------------- sections
-def _sim_section(result, out: Path, measured: bool) -> dict:
+def _sim_section(result, out: Path, measured: bool, settings=()) -> dict:
     """Plot one sim result into ``out``; return its section of the page."""
     from .data import measured_icm
-    from .figures import plot_sim, sim_arrays
-    files = plot_sim(result, out, measured=measured, save_run=False)
+    from .figures import plot_sim, sim_arrays, sim_label
+    label = ', '.join([sim_label(result), *settings])
+    files = plot_sim(result, out, measured=measured, save_run=False, label=label)
     a = sim_arrays(result)
     actual = measured_icm(result.model, a['steer_angle'], a['steer_rate'], a['drive_rate'])
     quantities = figure_metrics(result.model, result.controller_config.gains, a['t'],
@@ -168,8 +169,9 @@ def _sim_section(result, out: Path, measured: bool) -> dict:
 _WHICH = {'icm': 'controller ICM', 'measured': 'measured ICM'}
 
 
-def _comparison(results, out: Path) -> list[Path]:
+def _comparison(results, out: Path, settings=()) -> list[Path]:
     """Write the side-by-side figures of several sim results of one scenario."""
+    title = ', '.join([results[0].scenario.name, *settings])
     import matplotlib.pyplot as plt
     from . import figures as F
     from .data import figure_names, measured_icm
@@ -189,7 +191,7 @@ def _comparison(results, out: Path) -> list[Path]:
             key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
             F.draw_fig8a(ax, r.model, r.controller_config.gains, a, path_key=key)
             ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}')
-        fig.suptitle(f'Fig. 8a side by side — {results[0].scenario.name}', y=1.06)
+        fig.suptitle(f'Fig. 8a side by side — {title}', y=1.06)
         files.append(F._save(fig, out / 'fig8a_compare.png'))
         return files
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.6), squeeze=False)
@@ -197,14 +199,14 @@ def _comparison(results, out: Path) -> list[Path]:
         key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
         count = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key])
         ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}, {count} cycles')
-    fig.suptitle(f'Fig. 9a side by side — {results[0].scenario.name}', y=1.06)
+    fig.suptitle(f'Fig. 9a side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9a_compare.png'))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.4), squeeze=False, sharey=True)
     for ax, r, a in zip(axes[0], results, runs):
         F.draw_fig9b(ax, r.model, a['steer_rate_cmd'])
         ax.set_title(r.metrics['controller'])
     axes[0][0].legend(fontsize=7, loc='upper right')
-    fig.suptitle(f'Fig. 9b side by side — {results[0].scenario.name}', y=1.06)
+    fig.suptitle(f'Fig. 9b side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9b_compare.png'))
     return files
 
@@ -232,10 +234,11 @@ def build(spec: str, out_dir, *, duration=None, seed=None, config=None,
         except (ConfigError, ValueError, TypeError) as exc:
             raise ReportError(str(exc)) from None
         for r in results:
-            page['sections'].append(_sim_section(r, out / r.metrics['controller'], measured))
+            page['sections'].append(_sim_section(r, out / r.metrics['controller'], measured,
+                                                 settings))
         if len(results) > 1:
-            page['comparison'] = _comparison(results, out)
-        page['title'] = f'{name}: {", ".join(controllers)}'
+            page['comparison'] = _comparison(results, out, settings)
+        page['title'] = ', '.join([f'{name}: {", ".join(controllers)}', *settings])
     elif kind == 'sim_dir':
         page['sections'].append(_sim_dir_section(what, out / 'figures', measured))
         page['title'] = page['sections'][0]['title']
