@@ -162,6 +162,9 @@ def _sim_section(result, out: Path, measured: bool, settings=()) -> dict:
     actual = measured_icm(result.model, a['steer_angle'], a['steer_rate'], a['drive_rate'])
     quantities = figure_metrics(result.model, result.controller_config.gains, a['t'],
                                 a['icm'], a['steer_rate_cmd'], actual)
+    if result.metrics['controller'] == 'direct':
+        # direct has no ICM trajectory: its icm is the commanded target, not a path
+        quantities['min_r_IS_controller'] = None
     return {'title': result.metrics['controller'], 'figures': files,
             'metrics': {**quantities, **result.metrics}}
 
@@ -332,7 +335,8 @@ def render(page: dict, command: str) -> str:
         '</table>',
         '<p>Steering rates in rad/s (commanded; all wheel samples and the worst wheel of '
         'each cycle); <code>min_r_IS_controller</code> in ellipse units of eq 17 (1: the '
-        'ellipse, r_0: where repulsion starts), from the controller\'s own ICM; distances '
+        'ellipse, r_0: where repulsion starts), from the controller\'s own ICM (none for '
+        '<code>direct</code>, which commands the target twist straight); distances '
         'in m, from the measured wheel states.</p>']
     if page['comparison']:
         parts.append('<h2>Side by side</h2>')
