@@ -74,8 +74,10 @@ def test_cli_demo_prints_a_summary_and_the_json_object_last(tmp_path, capsys):
     assert (bag / 'metadata.yaml').is_file()
     assert not math.isnan(data['rms_twist_error'])
     figures = {p.name for p in (bag / 'figures').glob('*.png')}
-    assert {'fig8a_icm_path.png', 'fig8b_setpoints.png', 'fig9b_steer_rate_histogram.png'} \
-        <= figures
+    # a 2 s run: the field and the Fig. 8 set; Fig. 9 is for long runs only
+    assert {'fig7a_potential_cartesian.png', 'fig8a_icm_path.png', 'fig8b_setpoints.png',
+            'fig8c_error_force_velocity.png', 'steer_rates.png'} <= figures
+    assert not any(name.startswith('fig9') for name in figures)
     saved = json.loads((bag / 'figures' / 'metrics.json').read_text())
     assert saved['cycles'] == 40
 
