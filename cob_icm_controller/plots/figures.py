@@ -252,24 +252,32 @@ def steer_rates(path: Path, model: BaseModel, run: dict, label: str) -> Path:
     return _save(fig, path)
 
 
-def draw_fig9a(ax, model, gains, points) -> int:
-    """Draw accumulated ICM configurations as dots; return how many were drawn."""
+def draw_fig9a(ax, model, gains, points, colorbar: bool = True) -> int:
+    """Draw where a run's ICM was as a density (log colour); return how many samples.
+
+    One bin is 2 x 2 degrees; a bin the ICM never visited stays white.
+    """
+    from matplotlib.colors import LogNorm
     ok = np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
-    ax.plot(points[ok, 1], points[ok, 2], '.', color='tab:blue', ms=1.0, alpha=0.15,
-            rasterized=True)
+    if ok.any():
+        h = ax.hist2d(points[ok, 1], points[ok, 2], bins=[180, 90],
+                      range=[[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]], cmap='Blues', cmin=1,
+                      norm=LogNorm())
+        if colorbar:
+            ax.figure.colorbar(h[3], ax=ax, label='cycles per 2° × 2° bin')
     draw_plane(ax, model, gains, fill=False)
     return int(ok.sum())
 
 
 def fig9a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label: str,
           measured: bool = False) -> Path:
-    """Fig. 9a: the ICM configurations a long run accumulated (blue dots)."""
+    """Fig. 9a: the ICM configurations a long run accumulated, as a density."""
     which = 'measured' if measured and run.get('measured') is not None else 'icm'
     fig, ax = plt.subplots(figsize=(7, 4.6))
     count = draw_fig9a(ax, model, gains, run[which])
-    _below_legend(fig, ax, plane_legend_handles(fill=False) + [
-        Line2D([], [], marker='.', ls='', color='tab:blue', label=f'{which} ICM, one per cycle')])
     what = 'measured ICM (base moving)' if which == 'measured' else 'controller ICM'
+    _below_legend(fig, ax, plane_legend_handles(fill=False) + [
+        Patch(color='tab:blue', label=f'{what}: cycles spent there')])
     ax.set_title(f'Fig. 9a: {what}, {count} cycles over {_duration(run["t"])} — {label}')
     return _save(fig, path)
 

@@ -43,8 +43,9 @@ CAPTIONS = {
     'fig8c_error_force_velocity.png': 'Control error, force and ICM velocity for φ (red) and '
                                       'θ (green); grey: under repulsive influence.',
     'steer_rates.png': 'Commanded steering rate of each wheel against the motor limit.',
-    'fig9a_icm_configurations.png': 'Where the ICM spent the run: dots should stay out of '
-                                    'the black influence regions.',
+    'fig9a_icm_configurations.png': 'Where the ICM spent the run (cycles per bin, log '
+                                    'colour): it should stay out of the black influence '
+                                    'regions.',
     'fig9b_steer_rate_histogram.png': 'How often each steering rate was commanded (log '
                                       'scale); the dashed line is the motor limit.',
     'fig8a_compare.png': 'Fig. 8a for each controller on the same targets (direct: its '
