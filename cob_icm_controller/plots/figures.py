@@ -384,6 +384,9 @@ def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True,
     """
     model = result.model
     arrays = sim_arrays(result)
+    # the direct controller has no ICM path of its own (its icm is the target it commands
+    # straight): its figures show the measured ICM as well
+    measured = measured or result.metrics.get('controller') == 'direct'
     actual = data.measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
                                arrays['drive_rate'])
     written = plot_run(out_dir, model, result.controller_config.gains, t=arrays['t'],
