@@ -252,21 +252,33 @@ def steer_rates(path: Path, model: BaseModel, run: dict, label: str) -> Path:
     return _save(fig, path)
 
 
-def draw_fig9a(ax, model, gains, points, colorbar: bool = True) -> int:
-    """Draw where a run's ICM was as a density (log colour); return how many samples.
+def draw_fig9a(ax, model, gains, points, colorbar: bool = True, vmax: float | None = None):
+    """Draw where a run's ICM was as a density (log colour); return (samples, image).
 
-    One bin is 2 x 2 degrees; a bin the ICM never visited stays white.
+    One bin is 2 x 2 degrees; a bin the ICM never visited stays white.  ``vmax`` fixes the
+    top of the colour scale (several panels on one scale).
     """
     from matplotlib.colors import LogNorm
     ok = np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
+    image = None
     if ok.any():
-        h = ax.hist2d(points[ok, 1], points[ok, 2], bins=[180, 90],
-                      range=[[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]], cmap='Blues', cmin=1,
-                      norm=LogNorm())
+        image = ax.hist2d(points[ok, 1], points[ok, 2], bins=FIG9A_BINS, range=FIG9A_RANGE,
+                          cmap='Blues', cmin=1, norm=LogNorm(vmin=1, vmax=vmax))[3]
         if colorbar:
-            ax.figure.colorbar(h[3], ax=ax, label='cycles per 2° × 2° bin')
+            ax.figure.colorbar(image, ax=ax, label='cycles per 2° × 2° bin')
     draw_plane(ax, model, gains, fill=False)
-    return int(ok.sum())
+    return int(ok.sum()), image
+
+
+def fig9a_peak(points) -> float:
+    """Return the most cycles any Fig. 9a bin of ``points`` holds."""
+    ok = np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
+    h, _, _ = np.histogram2d(points[ok, 1], points[ok, 2], bins=FIG9A_BINS, range=FIG9A_RANGE)
+    return float(max(h.max(), 1.0))
+
+
+FIG9A_BINS = [180, 90]
+FIG9A_RANGE = [[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]]
 
 
 def fig9a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label: str,
@@ -274,7 +286,7 @@ def fig9a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label:
     """Fig. 9a: the ICM configurations a long run accumulated, as a density."""
     which = 'measured' if measured and run.get('measured') is not None else 'icm'
     fig, ax = plt.subplots(figsize=(7, 4.6))
-    count = draw_fig9a(ax, model, gains, run[which])
+    count, _ = draw_fig9a(ax, model, gains, run[which])
     what = 'measured ICM (base moving)' if which == 'measured' else 'controller ICM'
     _below_legend(fig, ax, plane_legend_handles(fill=False) + [
         Patch(color='tab:blue', label=f'{what}: cycles spent there')])

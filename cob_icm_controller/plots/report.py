@@ -195,20 +195,34 @@ def _comparison(results, out: Path, settings=()) -> list[Path]:
             key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
             F.draw_fig8a(ax, r.model, r.controller_config.gains, a, path_key=key)
             ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}')
+            if ax is not axes[0][0]:
+                ax.set_ylabel('')
         fig.suptitle(f'Fig. 8a side by side — {title}', y=1.06)
         files.append(F._save(fig, out / 'fig8a_compare.png'))
         return files
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.6), squeeze=False)
-    for ax, r, a in zip(axes[0], results, runs):
-        key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
-        count = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key])
+    keys = ['measured' if r.metrics['controller'] == 'direct' else 'icm' for r in results]
+    vmax = max(F.fig9a_peak(a[key]) for a, key in zip(runs, keys))
+    image = None
+    for ax, r, a, key in zip(axes[0], results, runs, keys):
+        count, drawn = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key],
+                                    colorbar=False, vmax=vmax)
+        image = drawn or image
         ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}, {count} cycles')
+        if ax is not axes[0][0]:
+            ax.set_ylabel('')
+    if image is not None:       # one colour scale for all panels
+        fig.colorbar(image, ax=list(axes[0]), label='cycles per 2° × 2° bin', pad=0.01)
     fig.suptitle(f'Fig. 9a side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9a_compare.png'))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.4), squeeze=False, sharey=True)
     for ax, r, a in zip(axes[0], results, runs):
         F.draw_fig9b(ax, r.model, a['steer_rate_cmd'])
         ax.set_title(r.metrics['controller'])
+        if ax is not axes[0][0]:
+            ax.set_ylabel('')
+    axes[0][0].plot([], [], color='tab:red', ls='--',
+                    label=f'limit {results[0].model.config.max_steer_rate:g} rad/s')
     axes[0][0].legend(fontsize=7, loc='upper right')
     fig.suptitle(f'Fig. 9b side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9b_compare.png'))
