@@ -252,24 +252,44 @@ def steer_rates(path: Path, model: BaseModel, run: dict, label: str) -> Path:
     return _save(fig, path)
 
 
-def draw_fig9a(ax, model, gains, points) -> int:
-    """Draw accumulated ICM configurations as dots; return how many were drawn."""
+def draw_fig9a(ax, model, gains, points, colorbar: bool = True, vmax: float | None = None):
+    """Draw where a run's ICM was as a density (log colour); return (samples, image).
+
+    One bin is 2 x 2 degrees; a bin the ICM never visited stays white.  ``vmax`` fixes the
+    top of the colour scale (several panels on one scale).
+    """
+    from matplotlib.colors import LogNorm
     ok = np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
-    ax.plot(points[ok, 1], points[ok, 2], '.', color='tab:blue', ms=1.0, alpha=0.15,
-            rasterized=True)
+    image = None
+    if ok.any():
+        image = ax.hist2d(points[ok, 1], points[ok, 2], bins=FIG9A_BINS, range=FIG9A_RANGE,
+                          cmap='Blues', cmin=1, norm=LogNorm(vmin=1, vmax=vmax))[3]
+        if colorbar:
+            ax.figure.colorbar(image, ax=ax, label='cycles per 2° × 2° bin')
     draw_plane(ax, model, gains, fill=False)
-    return int(ok.sum())
+    return int(ok.sum()), image
+
+
+def fig9a_peak(points) -> float:
+    """Return the most cycles any Fig. 9a bin of ``points`` holds."""
+    ok = np.isfinite(points[:, 1]) & np.isfinite(points[:, 2])
+    h, _, _ = np.histogram2d(points[ok, 1], points[ok, 2], bins=FIG9A_BINS, range=FIG9A_RANGE)
+    return float(max(h.max(), 1.0))
+
+
+FIG9A_BINS = [180, 90]
+FIG9A_RANGE = [[-np.pi, np.pi], [-np.pi / 2, np.pi / 2]]
 
 
 def fig9a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label: str,
           measured: bool = False) -> Path:
-    """Fig. 9a: the ICM configurations a long run accumulated (blue dots)."""
+    """Fig. 9a: the ICM configurations a long run accumulated, as a density."""
     which = 'measured' if measured and run.get('measured') is not None else 'icm'
     fig, ax = plt.subplots(figsize=(7, 4.6))
-    count = draw_fig9a(ax, model, gains, run[which])
-    _below_legend(fig, ax, plane_legend_handles(fill=False) + [
-        Line2D([], [], marker='.', ls='', color='tab:blue', label=f'{which} ICM, one per cycle')])
+    count, _ = draw_fig9a(ax, model, gains, run[which])
     what = 'measured ICM (base moving)' if which == 'measured' else 'controller ICM'
+    _below_legend(fig, ax, plane_legend_handles(fill=False) + [
+        Patch(color='tab:blue', label=f'{what}: cycles spent there')])
     ax.set_title(f'Fig. 9a: {what}, {count} cycles over {_duration(run["t"])} — {label}')
     return _save(fig, path)
 
@@ -367,7 +387,8 @@ def sim_label(result) -> str:
     return f'{result.scenario.name}, {result.metrics["controller"]}'
 
 
-def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True) -> list[Path]:
+def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True,
+             label: str | None = None) -> list[Path]:
     """Write the figures of a :func:`cob_icm_controller.core.sim.simulate` result.
 
     With ``save_run`` the directory also gets ``run.npz`` (the arrays drawn) and
@@ -375,13 +396,16 @@ def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True) -> 
     """
     model = result.model
     arrays = sim_arrays(result)
+    # the direct controller has no ICM path of its own (its icm is the target it commands
+    # straight): its figures show the measured ICM as well
+    measured = measured or result.metrics.get('controller') == 'direct'
     actual = data.measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
                                arrays['drive_rate'])
     written = plot_run(out_dir, model, result.controller_config.gains, t=arrays['t'],
                        target=arrays['target'], icm=arrays['icm'],
                        steer_rate_cmd=arrays['steer_rate_cmd'], actual=actual,
                        error=arrays['error'], force=arrays['force'],
-                       velocity=arrays['velocity'], title=sim_label(result),
+                       velocity=arrays['velocity'], title=label or sim_label(result),
                        measured=measured, force_source='the controller (eq 18 + eq 19)')
     if save_run:
         save_sim_run(result, out_dir)

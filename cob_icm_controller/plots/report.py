@@ -43,8 +43,9 @@ CAPTIONS = {
     'fig8c_error_force_velocity.png': 'Control error, force and ICM velocity for φ (red) and '
                                       'θ (green); grey: under repulsive influence.',
     'steer_rates.png': 'Commanded steering rate of each wheel against the motor limit.',
-    'fig9a_icm_configurations.png': 'Where the ICM spent the run: dots should stay out of '
-                                    'the black influence regions.',
+    'fig9a_icm_configurations.png': 'Where the ICM spent the run (cycles per bin, log '
+                                    'colour): it should stay out of the black influence '
+                                    'regions.',
     'fig9b_steer_rate_histogram.png': 'How often each steering rate was commanded (log '
                                       'scale); the dashed line is the motor limit.',
     'fig8a_compare.png': 'Fig. 8a for each controller on the same targets (direct: its '
@@ -152,15 +153,19 @@ def apply_settings(settings: list[str], base, cc, pc):
 
 
 # ----------------------------------------------------------------------- sections
-def _sim_section(result, out: Path, measured: bool) -> dict:
+def _sim_section(result, out: Path, measured: bool, settings=()) -> dict:
     """Plot one sim result into ``out``; return its section of the page."""
     from .data import measured_icm
-    from .figures import plot_sim, sim_arrays
-    files = plot_sim(result, out, measured=measured, save_run=False)
+    from .figures import plot_sim, sim_arrays, sim_label
+    label = ', '.join([sim_label(result), *settings])
+    files = plot_sim(result, out, measured=measured, save_run=False, label=label)
     a = sim_arrays(result)
     actual = measured_icm(result.model, a['steer_angle'], a['steer_rate'], a['drive_rate'])
     quantities = figure_metrics(result.model, result.controller_config.gains, a['t'],
                                 a['icm'], a['steer_rate_cmd'], actual)
+    if result.metrics['controller'] == 'direct':
+        # direct has no ICM trajectory: its icm is the commanded target, not a path
+        quantities['min_r_IS_controller'] = None
     return {'title': result.metrics['controller'], 'figures': files,
             'metrics': {**quantities, **result.metrics}}
 
@@ -168,8 +173,9 @@ def _sim_section(result, out: Path, measured: bool) -> dict:
 _WHICH = {'icm': 'controller ICM', 'measured': 'measured ICM'}
 
 
-def _comparison(results, out: Path) -> list[Path]:
+def _comparison(results, out: Path, settings=()) -> list[Path]:
     """Write the side-by-side figures of several sim results of one scenario."""
+    title = ', '.join([results[0].scenario.name, *settings])
     import matplotlib.pyplot as plt
     from . import figures as F
     from .data import figure_names, measured_icm
@@ -189,22 +195,36 @@ def _comparison(results, out: Path) -> list[Path]:
             key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
             F.draw_fig8a(ax, r.model, r.controller_config.gains, a, path_key=key)
             ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}')
-        fig.suptitle(f'Fig. 8a side by side — {results[0].scenario.name}', y=1.06)
+            if ax is not axes[0][0]:
+                ax.set_ylabel('')
+        fig.suptitle(f'Fig. 8a side by side — {title}', y=1.06)
         files.append(F._save(fig, out / 'fig8a_compare.png'))
         return files
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.6), squeeze=False)
-    for ax, r, a in zip(axes[0], results, runs):
-        key = 'measured' if r.metrics['controller'] == 'direct' else 'icm'
-        count = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key])
+    keys = ['measured' if r.metrics['controller'] == 'direct' else 'icm' for r in results]
+    vmax = max(F.fig9a_peak(a[key]) for a, key in zip(runs, keys))
+    image = None
+    for ax, r, a, key in zip(axes[0], results, runs, keys):
+        count, drawn = F.draw_fig9a(ax, r.model, r.controller_config.gains, a[key],
+                                    colorbar=False, vmax=vmax)
+        image = drawn or image
         ax.set_title(f'{r.metrics["controller"]}: {_WHICH[key]}, {count} cycles')
-    fig.suptitle(f'Fig. 9a side by side — {results[0].scenario.name}', y=1.06)
+        if ax is not axes[0][0]:
+            ax.set_ylabel('')
+    if image is not None:       # one colour scale for all panels
+        fig.colorbar(image, ax=list(axes[0]), label='cycles per 2° × 2° bin', pad=0.01)
+    fig.suptitle(f'Fig. 9a side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9a_compare.png'))
     fig, axes = plt.subplots(1, n, figsize=(5.2 * n, 3.4), squeeze=False, sharey=True)
     for ax, r, a in zip(axes[0], results, runs):
         F.draw_fig9b(ax, r.model, a['steer_rate_cmd'])
         ax.set_title(r.metrics['controller'])
+        if ax is not axes[0][0]:
+            ax.set_ylabel('')
+    axes[0][0].plot([], [], color='tab:red', ls='--',
+                    label=f'limit {results[0].model.config.max_steer_rate:g} rad/s')
     axes[0][0].legend(fontsize=7, loc='upper right')
-    fig.suptitle(f'Fig. 9b side by side — {results[0].scenario.name}', y=1.06)
+    fig.suptitle(f'Fig. 9b side by side — {title}', y=1.06)
     files.append(F._save(fig, out / 'fig9b_compare.png'))
     return files
 
@@ -232,10 +252,11 @@ def build(spec: str, out_dir, *, duration=None, seed=None, config=None,
         except (ConfigError, ValueError, TypeError) as exc:
             raise ReportError(str(exc)) from None
         for r in results:
-            page['sections'].append(_sim_section(r, out / r.metrics['controller'], measured))
+            page['sections'].append(_sim_section(r, out / r.metrics['controller'], measured,
+                                                 settings))
         if len(results) > 1:
-            page['comparison'] = _comparison(results, out)
-        page['title'] = f'{name}: {", ".join(controllers)}'
+            page['comparison'] = _comparison(results, out, settings)
+        page['title'] = ', '.join([f'{name}: {", ".join(controllers)}', *settings])
     elif kind == 'sim_dir':
         page['sections'].append(_sim_dir_section(what, out / 'figures', measured))
         page['title'] = page['sections'][0]['title']
@@ -329,7 +350,8 @@ def render(page: dict, command: str) -> str:
         '</table>',
         '<p>Steering rates in rad/s (commanded; all wheel samples and the worst wheel of '
         'each cycle); <code>min_r_IS_controller</code> in ellipse units of eq 17 (1: the '
-        'ellipse, r_0: where repulsion starts), from the controller\'s own ICM; distances '
+        'ellipse, r_0: where repulsion starts), from the controller\'s own ICM (none for '
+        '<code>direct</code>, which commands the target twist straight); distances '
         'in m, from the measured wheel states.</p>']
     if page['comparison']:
         parts.append('<h2>Side by side</h2>')
