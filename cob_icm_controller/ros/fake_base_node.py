@@ -5,7 +5,7 @@ Topics (relative names; QoS reliable, volatile, depth 10):
 * subscribes trajectory_msgs/JointTrajectory on ``wheel_commands`` (mapped by joint name;
   wrong names or lengths are refused with a logged reason);
 * publishes sensor_msgs/JointState on ``joint_states`` (eight joints, position and
-  velocity), nav_msgs/Odometry on ``odom`` (``odom_frame`` -> ``base_frame``, pose
+  velocity), nav_msgs/Odometry on ``fake_base/odom`` (its ground truth, ``odom_frame`` -> ``base_frame``, pose
   integrated from the forward-kinematics twist) and std_msgs/Float64 on ``wheel_slip``, once
   per integration step of 1/``rate_hz``;
 * with ``publish_clock``: rosgraph_msgs/Clock on ``/clock``;
@@ -161,7 +161,7 @@ class FakeBaseNode(Node):
         self._command_sub = self.create_subscription(JointTrajectory, 'wheel_commands',
                                                      self._on_command, QOS)
         self.joint_states_pub = self.create_publisher(JointState, 'joint_states', QOS)
-        self.odom_pub = self.create_publisher(Odometry, 'odom', QOS)
+        self.odom_pub = self.create_publisher(Odometry, 'fake_base/odom', QOS)
         self.slip_pub = self.create_publisher(Float64, 'wheel_slip', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QOS)

@@ -21,7 +21,7 @@ from ros_testlib import Tap, cob3, wait_for
 
 WATCH = {'wheel_commands': JointTrajectory, 'icm_state': Vector3Stamped,
          'icm_target': Vector3Stamped, 'cmd_vel_active': TwistStamped,
-         'diagnostics': DiagnosticArray, 'odom': Odometry}
+         'diagnostics': DiagnosticArray, 'fake_base/odom': Odometry}
 BASE = BaseConfig()
 JOINTS = list(BASE.steer_joints) + list(BASE.drive_joints)
 MS50 = 50_000_000
@@ -184,7 +184,7 @@ def test_ramps_down_to_rest_within_limits_after_the_command_timeout(rig):
     np.testing.assert_allclose(steer, np.tile(steer[0], (len(steer), 1)), atol=0.01)
     assert np.max(np.abs(accel)) <= BASE.max_drive_accel
     assert np.max(np.abs(cmds[-1].points[0].velocities)) < 1e-4
-    odom = r.tap.got['odom'][-1].twist.twist
+    odom = r.tap.got['fake_base/odom'][-1].twist.twist
     assert math.hypot(odom.linear.x, odom.linear.y) < 1e-5
 
 
@@ -196,10 +196,10 @@ def test_odometry_moves_the_way_the_command_says(rig, twist, direction):
     commands = {'cmd_vel/nav': twist}
     r.run_for(1.5, each_step=every_cycle(r.tap, commands))     # wheels steer, rho ramps up
     r.flush()
-    start = convert.odometry_pose(r.tap.got['odom'][-1])
+    start = convert.odometry_pose(r.tap.got['fake_base/odom'][-1])
     r.run_for(1.5, each_step=every_cycle(r.tap, commands))
     r.flush()
-    end = convert.odometry_pose(r.tap.got['odom'][-1])
+    end = convert.odometry_pose(r.tap.got['fake_base/odom'][-1])
     yaw = start[2]
     c, s = math.cos(yaw), math.sin(yaw)
     moved = end - start
@@ -211,7 +211,7 @@ def test_odometry_moves_the_way_the_command_says(rig, twist, direction):
     else:
         assert np.hypot(*moved[:2]) < 0.02                     # in place
         assert moved[2] == pytest.approx(twist[2] * 1.5, abs=0.02)
-    body = r.tap.got['odom'][-1].twist.twist
+    body = r.tap.got['fake_base/odom'][-1].twist.twist
     np.testing.assert_allclose([body.linear.x, body.linear.y, body.angular.z], twist,
                                atol=5e-3)
 

@@ -23,7 +23,7 @@ from ros_testlib import cob3
 BASE = BaseConfig()
 MODEL = BaseModel(BASE)
 WATCH = {'wheel_commands': JointTrajectory, 'diagnostics': DiagnosticArray,
-         'joint_states': JointState, 'wheel_slip': Float64, 'odom': Odometry,
+         'joint_states': JointState, 'wheel_slip': Float64, 'fake_base/odom': Odometry,
          'fake_base/diagnostics': DiagnosticArray}
 MS10, MS50 = 10_000_000, 50_000_000
 
@@ -199,7 +199,7 @@ def test_lost_and_late_messages_keep_the_limits_and_slip_is_reported_honestly(
     states = [truth[k] for k in times]
     assert_states_within_limits(np.array(times) * 1e-9, states)
     # wheel_slip and odom: what the real wheels do, every step, never lost or late
-    slips = {stamp(o): s.data for o, s in zip(r.tap.got['odom'], r.tap.got['wheel_slip'])}
+    slips = {stamp(o): s.data for o, s in zip(r.tap.got['fake_base/odom'], r.tap.got['wheel_slip'])}
     assert len(slips) == len(truth)
     for t_ns in times:
         s = truth[t_ns]
@@ -226,7 +226,7 @@ def test_lost_and_late_messages_keep_the_limits_and_slip_is_reported_honestly(
         assert r.fake.commands_dropped == r.fake.joint_states_dropped == 0
     # the controller kept its feedback and the base follows the command
     assert {diag(m)[0] for m in r.tap.got['diagnostics'][5:]} == {DiagnosticStatus.OK}
-    body = r.tap.got['odom'][-1].twist.twist
+    body = r.tap.got['fake_base/odom'][-1].twist.twist
     np.testing.assert_allclose([body.linear.x, body.linear.y, body.angular.z],
                                [0.0, 0.3, 0.4], atol=0.05)
 

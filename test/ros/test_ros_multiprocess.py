@@ -46,7 +46,7 @@ def local(domain):
     rclpy.init(args=[], context=ctx, domain_id=domain,
                signal_handler_options=SignalHandlerOptions.NO)
     executor = SingleThreadedExecutor(context=ctx)
-    tap = Tap(ctx, {'odom': Odometry, 'wheel_commands': JointTrajectory,
+    tap = Tap(ctx, {'fake_base/odom': Odometry, 'wheel_commands': JointTrajectory,
                     'cmd_vel/joy': Twist}, use_sim_time=False)
     executor.add_node(tap)
     try:
@@ -95,15 +95,15 @@ def test_controller_and_fake_base_processes_follow_twist_from_a_third(local, pro
     controller = processes('icm_controller', '--ros-args', '--params-file', str(CONFIG))
     fake = processes('fake_base', '--ros-args', '--params-file', str(CONFIG))
     drive = tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.3, 0.0, 0.0))
-    wait_for(executor, lambda: tap.got['odom']
-             and convert.odometry_pose(tap.got['odom'][-1])[0] > 0.3, timeout=30.0,
+    wait_for(executor, lambda: tap.got['fake_base/odom']
+             and convert.odometry_pose(tap.got['fake_base/odom'][-1])[0] > 0.3, timeout=30.0,
              what='odom x > 0.3 m')
-    x, y, yaw = convert.odometry_pose(tap.got['odom'][-1])
+    x, y, yaw = convert.odometry_pose(tap.got['fake_base/odom'][-1])
     assert abs(y) < 0.01 and abs(yaw) < 0.01                # straight ahead, as commanded
-    body = tap.got['odom'][-1].twist.twist
+    body = tap.got['fake_base/odom'][-1].twist.twist
     assert body.linear.x > 0.15 and abs(body.linear.y) < 0.01
-    assert tap.got['odom'][-1].header.frame_id == 'odom'
-    assert tap.got['odom'][-1].child_frame_id == 'base_link'
+    assert tap.got['fake_base/odom'][-1].header.frame_id == 'odom'
+    assert tap.got['fake_base/odom'][-1].child_frame_id == 'base_link'
 
     tap.destroy_timer(drive)
     n = len(tap.got['wheel_commands'])

@@ -18,7 +18,7 @@ from cob_icm_controller.ros.demo import run_demo
 DURATION = 60.0
 CYCLE_TOPICS = ('/wheel_commands', '/icm_state', '/icm_target', '/cmd_vel_active',
                 '/diagnostics', '/cmd_vel')
-STEP_TOPICS = ('/joint_states', '/odom', '/wheel_slip', '/clock')
+STEP_TOPICS = ('/joint_states', '/fake_base/odom', '/wheel_slip', '/clock')
 
 
 def _max_rss_mib() -> float:

@@ -1,0 +1,91 @@
+"""Wheel odometry: hand-derived motions, slip-driven covariance, agreement with the plant."""
+
+import math
+
+import numpy as np
+import pytest
+
+from cob_icm_controller.core.base import BaseConfig, BaseModel, WheelCommand
+from cob_icm_controller.core.odometry import TWIST_VARIANCE_FLOOR, WheelOdometry, integrate_pose
+from cob_icm_controller.core.plant import WheelModulePlant
+
+MODEL = BaseModel(BaseConfig())
+
+
+def straight(speed: float):
+    """Wheel states of a pure translation along x at ``speed`` m/s."""
+    n = MODEL.n
+    return np.zeros(n), np.zeros(n), np.full(n, speed / MODEL.r)
+
+
+def test_translation_integrates_to_speed_times_time() -> None:
+    odom = WheelOdometry(MODEL)
+    for k in range(101):                                  # 1 s at 100 Hz
+        odom.update(*straight(0.5), k * 10_000_000)
+    np.testing.assert_allclose(odom.pose, [0.5, 0.0, 0.0], atol=1e-12)
+    np.testing.assert_allclose(odom.twist, [0.5, 0.0, 0.0], atol=1e-12)
+    assert odom.slip < 1e-12
+
+
+def test_rotation_on_the_spot_with_offset_and_coupling() -> None:
+    """Wheels tangent to the circle, drive rates compensated: pure omega, no slip."""
+    omega = 0.8
+    twist = np.array([0.0, 0.0, omega])
+    steer, _ = MODEL.steer_angles(MODEL.axis_velocity(twist), np.zeros(MODEL.n))
+    steer_rate = np.zeros(MODEL.n)
+    drive = MODEL.drive_rates(twist, steer, steer_rate)
+    odom = WheelOdometry(MODEL)
+    for k in range(51):                                   # 0.5 s
+        odom.update(steer, steer_rate, drive, k * 10_000_000)
+    np.testing.assert_allclose(odom.pose, [0.0, 0.0, 0.4], atol=1e-9)
+    assert odom.slip < 1e-9
+    assert odom.twist_variance[0] == pytest.approx(TWIST_VARIANCE_FLOOR)
+
+
+def test_disagreeing_wheels_raise_the_covariance() -> None:
+    odom = WheelOdometry(MODEL)
+    steer, rate, drive = straight(0.5)
+    drive = drive.copy()
+    drive[0] *= 1.2                                       # one wheel rolls 20 % faster
+    odom.update(steer, rate, drive, 0)
+    odom.update(steer, rate, drive, 100_000_000)
+    assert odom.slip > 0.01
+    assert odom.twist_covariance()[0] == pytest.approx(odom.slip ** 2 + TWIST_VARIANCE_FLOOR)
+    assert odom.pose_covariance()[0] > 0.0
+    assert odom.pose_covariance()[35] > 0.0
+
+
+def test_old_measurements_are_ignored() -> None:
+    odom = WheelOdometry(MODEL)
+    assert odom.update(*straight(0.3), 1000)
+    assert not odom.update(*straight(0.3), 1000)
+    assert not odom.update(*straight(0.3), 999)
+    assert odom.updates == 1
+
+
+def test_arc_is_exact_for_constant_twist() -> None:
+    pose = integrate_pose((0.0, 0.0, 0.0), (1.0, 0.0, math.pi / 2), 1.0)   # quarter circle
+    r = 1.0 / (math.pi / 2)
+    np.testing.assert_allclose(pose, [r, r, math.pi / 2], atol=1e-12)
+
+
+def test_odometry_follows_a_plant_driven_on_a_curve() -> None:
+    """The plant's wheels on a curve, odometry against the twist integrated finely."""
+    plant = WheelModulePlant(MODEL.config)
+    twist = np.array([0.3, 0.1, 0.4])
+    steer, _ = MODEL.steer_angles(MODEL.axis_velocity(twist), np.zeros(MODEL.n))
+    drive = MODEL.drive_rates(twist, steer, np.zeros(MODEL.n))
+    z = np.zeros(MODEL.n)
+    odom = WheelOdometry(MODEL)
+    truth = np.zeros(3)
+    last = None
+    for k in range(300):
+        plant.command(WheelCommand(steer, z, z, z, drive, z))
+        state = plant.advance(0.01)
+        odom.update(state.steer_angle, state.steer_rate, state.drive_rate, (k + 1) * 10**7)
+        now, _ = MODEL.forward(state.steer_angle, state.steer_rate, state.drive_rate)
+        if last is not None:
+            truth = integrate_pose(truth, 0.5 * (last + now), 0.01)
+        last = now
+    np.testing.assert_allclose(odom.pose, truth, atol=1e-12)
+    assert np.hypot(*odom.pose[:2]) > 0.3
