@@ -27,10 +27,13 @@ setup(
         (f'share/{PACKAGE}/foxglove', sorted(glob('foxglove/*.json'))),
     ],
     python_requires='>=3.10',
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'mcap>=1.1', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'mcap>=1.1', 'matplotlib',
+                      # the live view (foxglove_view, cob-icm demo --foxglove)
+                      'foxglove-sdk'],
     extras_require={
         'ros': ROS_WHEELS,
         'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+                 'websockets',  # a real WebSocket client for the live-view test
                  # test/ros/test_colcon.py: colcon-build the package the way a Jazzy
                  # workspace does and find its executables through the ament index
                  'colcon-core', 'colcon-ros', 'colcon-python-setup-py', 'colcon-bash',

@@ -189,6 +189,9 @@ def definition_and_encoding(type_name: str) -> tuple[str, str]:
     try:
         return _full_text(root, 'IDL'), 'ros2idl'
     except _NotFound as err:
+        if root == 'tf2_msgs/msg/TFMessage':        # not in the PyPI wheels: our own text
+            from .tf import tf_definition
+            return tf_definition(), 'ros2msg'
         raise BagError(
             f"no definition found for message type '{root}' (missing {err.args[0]})") from None
 
@@ -205,6 +208,9 @@ def type_hash(type_name: str) -> str:
     canonical = f'{package}/{kind}/{name}'
     path = _interface_file(package, kind, name, '.json')
     if path is None:
+        if canonical == 'tf2_msgs/msg/TFMessage':   # not in the PyPI wheels
+            from .tf import TF_MESSAGE_HASH
+            return TF_MESSAGE_HASH
         return ''
     try:
         data = json.loads(path.read_text(encoding='utf-8'))

@@ -120,6 +120,12 @@ CONTROLLER = BASE + (
          constraint='unique topic names, as many as priorities'),
     Spec('priorities', [100, 50, 10, 0], 'priority of each source, higher wins', '',
          read_only=True, constraint='one integer per source'),
+    Spec('source_types', ['auto', 'auto', 'auto', 'auto'], 'message type of each source: '
+         'auto follows its publishers (geometry_msgs/Twist or TwistStamped)', '',
+         read_only=True, constraint='auto | Twist | TwistStamped, one per source'),
+    Spec('output', 'trajectory', 'set points as JointTrajectory on wheel_commands, or as '
+         'Float64MultiArray on steer_controller/commands and drive_controller/commands', '',
+         read_only=True, constraint='trajectory | forward'),
     Spec('k_p', 6.0, 'attraction gain of the potential field (eq 19-20)', '', 0.0, 1e4,
          low_open=True),
     Spec('eta', 8.0, 'repulsion strength (eq 16)', '', 0.0, 1e4),

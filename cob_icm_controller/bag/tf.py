@@ -1,0 +1,108 @@
+"""tf2_msgs/msg/TFMessage for bags, where rclpy lacks the type: CDR bytes, schema, type hash.
+
+The PyPI ROS wheels carry no tf2_msgs, so neither its Python class nor its .msg file is
+there; this module writes the message's CDR by hand (one small, fixed layout: a sequence
+of geometry_msgs/TransformStamped) and gives the schema text rosbag2 writes for it (the
+type's .msg, then its dependencies as for any other type) and its RIHS01 hash.
+
+:class:`TfRecorder` turns the run's own topics into transforms as a bag records them:
+``odom -> base_link`` from every nav_msgs/Odometry on ``odom``, the steering and wheel links
+from every sensor_msgs/JointState, the fixed links once on ``/tf_static``.
+"""
+
+from __future__ import annotations
+
+import struct
+from typing import Iterable, Sequence
+
+from ..core.base import BaseConfig
+from ..core.frames import Transform, fixed_transforms, joint_transforms
+
+TF_TYPE = 'tf2_msgs/msg/TFMessage'
+
+#: tf2_msgs/msg/TFMessage.msg as Jazzy ships it
+TF_MESSAGE_MSG = 'geometry_msgs/TransformStamped[] transforms\n'
+
+#: RIHS01 hash of tf2_msgs/msg/TFMessage (derived from geometry_msgs/TransformStamped's
+#: type description in a test, the way rosidl hashes every type)
+TF_MESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
+
+_DELIMITER = '=' * 80 + '\n'
+
+
+def tf_definition() -> str:
+    """Return the schema text of tf2_msgs/msg/TFMessage as rosbag2 writes it."""
+    from .schema import message_definition
+    return (TF_MESSAGE_MSG + '\n' + _DELIMITER + 'MSG: geometry_msgs/TransformStamped\n'
+            + message_definition('geometry_msgs/msg/TransformStamped'))
+
+
+def _string(out: bytearray, text: str) -> None:
+    _align(out, 4)
+    data = text.encode('utf-8') + b'\x00'
+    out += struct.pack('<I', len(data)) + data
+
+
+def _align(out: bytearray, n: int) -> None:
+    # offsets count from the end of the 4-byte encapsulation header
+    pad = (-(len(out) - 4)) % n
+    out += b'\x00' * pad
+
+
+def tf_message_cdr(stamp_ns: int, transforms: Sequence[Transform]) -> bytes:
+    """Return the CDR bytes (little endian) of a TFMessage, every transform at ``stamp_ns``."""
+    sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
+    out = bytearray(b'\x00\x01\x00\x00')
+    out += struct.pack('<I', len(transforms))
+    for parent, child, xyz, quat in transforms:
+        _align(out, 4)
+        out += struct.pack('<iI', sec, nanosec)
+        _string(out, parent)
+        _string(out, child)
+        _align(out, 8)
+        out += struct.pack('<7d', *(float(v) for v in xyz), *(float(v) for v in quat))
+    return bytes(out)
+
+
+class TfRecorder:
+    """Writes /tf and /tf_static into a bag from the Odometry and JointState it records."""
+
+    def __init__(self, bag, base: BaseConfig, qos=None, static_qos=None,
+                 odom_topic: str = '/odom', joint_topic: str = '/joint_states') -> None:
+        """Add the /tf and /tf_static topics to ``bag`` (a BagWriter)."""
+        self.bag = bag
+        self.base = base
+        self.odom_topic, self.joint_topic = odom_topic, joint_topic
+        bag.add_topic('/tf', TF_TYPE, qos)
+        bag.add_topic('/tf_static', TF_TYPE, static_qos)
+        self.static_written = False
+        self.written = 0
+
+    def topics(self) -> Iterable[str]:
+        """Return the recorded topics this recorder turns into transforms."""
+        return (self.odom_topic, self.joint_topic)
+
+    def record(self, topic: str, msg, log_ns: int) -> None:
+        """Write the transforms a recorded message implies (any other topic: nothing)."""
+        stamp = msg.header.stamp
+        stamp_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
+        if not self.static_written:
+            self.bag.write('/tf_static', tf_message_cdr(stamp_ns, fixed_transforms(self.base)),
+                           log_ns)
+            self.static_written = True
+        if topic == self.odom_topic:
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            transforms = [(msg.header.frame_id, msg.child_frame_id, (p.x, p.y, p.z),
+                           (q.x, q.y, q.z, q.w))]
+        elif topic == self.joint_topic:
+            index = {name: i for i, name in enumerate(msg.name)}
+            names = list(self.base.steer_joints) + list(self.base.drive_joints)
+            if any(n not in index for n in names) or len(msg.position) < len(msg.name):
+                return                  # a partial JointState: the links wait for a full one
+            n = self.base.n_wheels
+            pos = [msg.position[index[name]] for name in names]
+            transforms = joint_transforms(self.base, pos[:n], pos[n:])
+        else:
+            return
+        self.bag.write('/tf', tf_message_cdr(stamp_ns, transforms), log_ns)
+        self.written += 1

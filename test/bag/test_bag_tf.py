@@ -1,0 +1,115 @@
+"""TFMessage in bags without tf2_msgs: CDR, schema text and hash, read back by rosbags."""
+
+import copy
+import hashlib
+import json
+from pathlib import Path
+import sys
+
+import numpy as np
+import pytest
+
+from cob_icm_controller.bag.schema import definition_and_encoding, type_hash
+from cob_icm_controller.bag.tf import (
+    TF_MESSAGE_HASH, TF_MESSAGE_MSG, TF_TYPE, TfRecorder, tf_message_cdr)
+from cob_icm_controller.bag.writer import BagWriter
+from cob_icm_controller.core.base import BaseConfig
+from cob_icm_controller.core.frames import joint_transforms
+
+SHARE = Path(sys.prefix) / 'share'
+
+
+def rihs01(description: dict) -> str:
+    """Hash a type description as rosidl does (default values dropped, JSON, sha256)."""
+    d = copy.deepcopy(description)
+    for td in [d['type_description']] + d['referenced_type_descriptions']:
+        for f in td['fields']:
+            f.pop('default_value', None)
+    text = json.dumps(d, separators=(', ', ': '), sort_keys=False)
+    return 'RIHS01_' + hashlib.sha256(text.encode()).hexdigest()
+
+
+def test_the_hash_method_reproduces_a_shipped_sequence_type() -> None:
+    data = json.loads((SHARE / 'visualization_msgs/msg/MarkerArray.json').read_text())
+    assert rihs01(data['type_description_msg']) == data['type_hashes'][0]['hash_string']
+
+
+def test_tf_message_hash_is_derived_from_transform_stamped() -> None:
+    ts = json.loads((SHARE / 'geometry_msgs/msg/TransformStamped.json').read_text())
+    desc = ts['type_description_msg']
+    refs = sorted([desc['type_description']] + desc['referenced_type_descriptions'],
+                  key=lambda t: t['type_name'])
+    tf = {'type_description': {'type_name': TF_TYPE, 'fields': [{
+        'name': 'transforms', 'type': {
+            'type_id': 145, 'capacity': 0, 'string_capacity': 0,   # unbounded sequence
+            'nested_type_name': 'geometry_msgs/msg/TransformStamped'},
+        'default_value': ''}]}, 'referenced_type_descriptions': refs}
+    assert rihs01(tf) == TF_MESSAGE_HASH == type_hash(TF_TYPE)
+
+
+def test_schema_text_is_built_like_any_other() -> None:
+    text, encoding = definition_and_encoding(TF_TYPE)
+    assert encoding == 'ros2msg'
+    assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80 + '\nMSG: geometry_msgs/TransformStamped\n')
+    ts, _ = definition_and_encoding('geometry_msgs/msg/TransformStamped')
+    assert text.endswith(ts)
+    assert 'MSG: geometry_msgs/Quaternion' in text
+
+
+def test_bag_with_tf_reads_back_with_rosbags(tmp_path) -> None:
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+
+    base = BaseConfig()
+    with BagWriter(tmp_path / 'bag') as bag:
+        tf = TfRecorder(bag, base)
+        odom = Odometry()
+        odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+        odom.header.stamp.sec, odom.header.stamp.nanosec = 3, 250
+        odom.pose.pose.position.x, odom.pose.pose.position.y = 1.5, -0.25
+        odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = 0.6, 0.8
+        tf.record('/odom', odom, 3_000_000_250)
+        js = JointState()
+        js.header.stamp.sec = 4
+        js.name = list(base.steer_joints) + list(base.drive_joints)
+        js.position = [0.1, 0.2, 0.3, 0.4, 1.0, 2.0, 3.0, 4.0]
+        tf.record('/joint_states', js, 4_000_000_000)
+        js.name = js.name[:3]                                   # partial: no transforms
+        js.position = js.position[:3]
+        tf.record('/joint_states', js, 4_100_000_000)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([tmp_path / 'bag'], default_typestore=store) as reader:
+        got = [(c.topic, reader.deserialize(raw, c.msgtype))
+               for c, _, raw in reader.messages()]
+        conns = {c.topic: c for c in reader.connections}
+    assert conns['/tf'].msgtype == TF_TYPE
+    assert [t for t, _ in got] == ['/tf_static', '/tf', '/tf']
+    first = got[1][1].transforms[0]
+    assert (first.header.frame_id, first.child_frame_id) == ('odom', 'base_link')
+    assert (first.header.stamp.sec, first.header.stamp.nanosec) == (3, 250)
+    assert (first.transform.translation.x, first.transform.translation.y) == (1.5, -0.25)
+    assert (first.transform.rotation.z, first.transform.rotation.w) == (0.6, 0.8)
+    links = got[2][1].transforms
+    want = joint_transforms(base, [0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0])
+    assert [(t.header.frame_id, t.child_frame_id) for t in links] == [w[:2] for w in want]
+    for t, w in zip(links, want):
+        r = t.transform.rotation
+        np.testing.assert_allclose([r.x, r.y, r.z, r.w], w[3])
+        v = t.transform.translation
+        np.testing.assert_allclose([v.x, v.y, v.z], w[2])
+    assert got[0][1].transforms[0].child_frame_id == 'base_body_link'
+
+
+@pytest.mark.parametrize('frames', [('a', 'bc'), ('odom', 'base_link'), ('', 'xyz1234')])
+def test_cdr_alignment_for_any_frame_name_lengths(frames) -> None:
+    """Several transforms with odd-length names: rosbags decodes each exactly."""
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    transforms = [(frames[0], frames[1] * (k + 1), (k, 2.0, 3.0), (0.0, 0.0, 0.0, 1.0))
+                  for k in range(3)]
+    msg = store.deserialize_cdr(tf_message_cdr(7_000_000_001, transforms), TF_TYPE)
+    assert [t.child_frame_id for t in msg.transforms] == [frames[1] * (k + 1) for k in range(3)]
+    assert [t.transform.translation.x for t in msg.transforms] == [0.0, 1.0, 2.0]
+    assert msg.transforms[2].header.stamp.nanosec == 1
