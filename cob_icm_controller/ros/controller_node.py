@@ -70,6 +70,10 @@ from ..core.config import base_config, controller_config
 from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
+from .forward import ForwardOutput, output_mode
+from .odometry import OdometryOutput
+from .scene import SceneOutput
+from .sources import CommandInputs, source_types
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 
@@ -374,10 +378,11 @@ class IcmControllerNode(Node):
         self.last_command: WheelCommand | None = None
 
         self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
-        self._source_subs = [
-            self.create_subscription(Twist, src.topic,
-                                     lambda msg, src=src: self._on_twist(src, msg), QOS)
-            for src in self.sources]
+        # each source takes Twist or TwistStamped, following its publishers (source_types)
+        self.inputs = CommandInputs(
+            self, self.sources,
+            build_or_raise(lambda v: source_types(v['source_types'], len(s.sources)), values),
+            QOS, self._on_twist, self._now_ns, self._throttle)
         # joint_states arrive as serialized bytes (raw): read by convert.JointStateReader,
         # no message object built (the most of this node's own CPU time at 100 Hz)
         self._read_joint_state = convert.JointStateReader()
@@ -388,6 +393,12 @@ class IcmControllerNode(Node):
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
         self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        # output: forward publishes forward_command_controller arrays instead of wheel_commands
+        self.forward_output = (ForwardOutput(self, QOS)
+                               if build_or_raise(output_mode, values) == 'forward' else None)
+        self.odometry_output = OdometryOutput(self, s.base, s.model, QOS)
+        self.scene_output = SceneOutput(self, s.base, s.model, QOS, float(values['a']),
+                                        float(values['b']))
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
         self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
@@ -406,7 +417,8 @@ class IcmControllerNode(Node):
             return self._node_clock.now().nanoseconds
         return time.time_ns()
 
-    def _on_twist(self, source: Source, msg: Twist) -> None:
+    def _on_twist(self, source: Source, msg: Twist, received_ns: int | None = None) -> None:
+        """Take a source's Twist, as old as ``received_ns`` (default: now)."""
         try:
             twist, _ = convert.bounded_twist(convert.twist_array(msg))
         except convert.MessageError as exc:
@@ -416,7 +428,7 @@ class IcmControllerNode(Node):
                                           f'({source.rejected} refused so far)')
             return
         source.twist = twist
-        source.received_ns = self._now_ns()
+        source.received_ns = self._now_ns() if received_ns is None else received_ns
         source.received += 1
         source.unchecked = True
 
@@ -436,6 +448,7 @@ class IcmControllerNode(Node):
             # it would read as half a second old at the first cycle (a spurious "lost")
             return
         self.feedback.update_values(names, position, velocity, now_ns)
+        self.odometry_output.measure(raw, self.feedback, now_ns)
 
     def _on_cycle(self) -> None:
         now_ns = self._now_ns()
@@ -480,6 +493,8 @@ class IcmControllerNode(Node):
                         f'(rho {target[0]:.3g} m/s), scaled down along its direction to rho '
                         f'{limited[0]:.3g} m/s ({source.limited} so far)')
         self._publish_command(cmd, now_ns)
+        self.odometry_output.publish()
+        self.scene_output.publish(self.controller.icm, cmd.steer_angle, now_ns)
         sec, nanosec = divmod(now_ns, 1_000_000_000)
         if self.icm_state_pub.get_subscription_count():
             msg = self._icm_state_msg
@@ -546,7 +561,9 @@ class IcmControllerNode(Node):
     def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
         layout = self._trajectory_layout
         sec, nanosec = divmod(int(now_ns), 1_000_000_000)
-        if layout is not None and -2**31 <= sec < 2**31:
+        if self.forward_output is not None:
+            self.forward_output.publish(cmd)
+        elif layout is not None and -2**31 <= sec < 2**31:
             buf, stamp_at, values, at = layout
             _STAMP.pack_into(buf, stamp_at, sec, nanosec)
             pack_into = values.pack_into
@@ -622,6 +639,7 @@ class IcmControllerNode(Node):
         controller = settings.make_controller()
         transfer_state(self.controller, controller)
         self.controller = controller
+        self.odometry_output.odometry.model = settings.model
         self._build_messages()
         if settings.rate_hz != old.rate_hz:
             self.destroy_timer(self.timer)

@@ -60,6 +60,7 @@ from ..core.base import BaseModel, ConfigError, WheelState
 from ..core.config import base_config, plant_config
 from ..core.plant import WheelModulePlant
 from . import convert
+from .forward import ForwardInput
 from .params import FAKE_BASE, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 
@@ -160,6 +161,9 @@ class FakeBaseNode(Node):
 
         self._command_sub = self.create_subscription(JointTrajectory, 'wheel_commands',
                                                      self._on_command, QOS)
+        # ros2_control's forward-command form: steer_controller/ and drive_controller/commands
+        self._forward = ForwardInput(self, n, QOS, self._on_forward_command, self._forward_now,
+                                     self._refuse_command)
         self.joint_states_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.odom_pub = self.create_publisher(Odometry, 'fake_base/odom', QOS)
         self.slip_pub = self.create_publisher(Float64, 'wheel_slip', QOS)
@@ -200,6 +204,29 @@ class FakeBaseNode(Node):
             return
         self.plant.command(cmd)
         self.commands_received += 1
+
+    def _forward_now(self) -> int:
+        """Return the time (ns) a forward command arrives: simulated time when stepping it."""
+        if self.settings.publish_clock:
+            return self.sim_time_ns
+        return self.get_clock().now().nanoseconds
+
+    def _on_forward_command(self, steer_angle, steer_rate, drive_rate) -> None:
+        """Give the plant a forward command (steering angles and their rates, drive rates)."""
+        self.last_command_stamp_ns = self._forward_now()
+        if self._lost():
+            self.commands_dropped += 1
+            return
+        zeros = [0.0] * len(steer_angle)
+        self.plant.command_values(steer_angle, steer_rate, zeros, zeros, drive_rate, zeros)
+        self.commands_received += 1
+
+    def _refuse_command(self, reason: str) -> None:
+        self.commands_refused += 1
+        self.last_refusal = reason
+        if self._throttle('command refused'):
+            self.get_logger().warning(f'refused {reason} ({self.commands_refused} refused '
+                                      f'so far)')
 
     def _lost(self) -> bool:
         """Draw whether the next message is lost (drop_probability)."""

@@ -113,3 +113,8 @@ def test_cdr_alignment_for_any_frame_name_lengths(frames) -> None:
     assert [t.child_frame_id for t in msg.transforms] == [frames[1] * (k + 1) for k in range(3)]
     assert [t.transform.translation.x for t in msg.transforms] == [0.0, 1.0, 2.0]
     assert msg.transforms[2].header.stamp.nanosec == 1
+
+
+def test_tf_message_hash_agrees_with_rosbags() -> None:
+    from rosbags.typesys import Stores, get_typestore
+    assert get_typestore(Stores.ROS2_JAZZY).hash_rihs01(TF_TYPE) == TF_MESSAGE_HASH
