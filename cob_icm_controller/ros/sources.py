@@ -2,7 +2,8 @@
 
 Fast DDS keeps one message type per topic name within a process, so one subscription
 cannot take both types.  Each source topic therefore holds one subscription of one type and
-follows the publishers the ROS graph shows on it (checked every :data:`GRAPH_PERIOD` s):
+follows the publishers the ROS graph shows on it (checked every :data:`GRAPH_PERIOD` s of
+steady time):
 while every publisher sends TwistStamped it takes TwistStamped, while every one sends Twist
 it takes Twist, and it switches when that changes.  ``source_types`` pins a source to one
 type (``Twist`` or ``TwistStamped``) instead of ``auto``.
@@ -24,6 +25,7 @@ from __future__ import annotations
 from typing import Callable, Sequence
 
 from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.clock import Clock, ClockType
 
 from ..core.base import ConfigError
 
@@ -88,7 +90,9 @@ class CommandInputs:
         self._conflict: dict[str, str] = {}        # topic -> the conflict last warned about
         self._subs = {s.topic: self._subscribe(s, self.types[s.topic]) for s in self.sources}
         self.check_graph()
-        self.timer = node.create_timer(GRAPH_PERIOD, self.check_graph)
+        # on the steady clock: the check runs while simulated time stands still, too
+        self.timer = node.create_timer(GRAPH_PERIOD, self.check_graph,
+                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # -------------------------------------------------------------- subscriptions
     def _subscribe(self, source, type_name: str):
