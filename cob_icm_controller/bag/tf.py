@@ -6,8 +6,9 @@ of geometry_msgs/TransformStamped) and gives the schema text rosbag2 writes for 
 type's .msg, then its dependencies as for any other type) and its RIHS01 hash.
 
 :class:`TfRecorder` turns the run's own topics into transforms as a bag records them:
-``odom -> base_link`` from every nav_msgs/Odometry on ``odom``, the steering and wheel links
-from every sensor_msgs/JointState, the fixed links once on ``/tf_static``.
+one ``/tf`` message per nav_msgs/Odometry on ``odom`` (``odom -> base_link`` and the steering
+and wheel links at the latest sensor_msgs/JointState; the odometry's rate, not the joint
+states' fivefold one, keeps long bags small), the fixed links once on ``/tf_static``.
 """
 
 from __future__ import annotations
@@ -77,6 +78,7 @@ class TfRecorder:
         bag.add_topic('/tf_static', TF_TYPE, static_qos)
         self.static_written = False
         self.written = 0
+        self._links: list | None = None     # the links at the latest full JointState
 
     def topics(self) -> Iterable[str]:
         """Return the recorded topics this recorder turns into transforms."""
@@ -90,19 +92,17 @@ class TfRecorder:
             self.bag.write('/tf_static', tf_message_cdr(stamp_ns, fixed_transforms(self.base)),
                            log_ns)
             self.static_written = True
-        if topic == self.odom_topic:
-            p, q = msg.pose.pose.position, msg.pose.pose.orientation
-            transforms = [(msg.header.frame_id, msg.child_frame_id, (p.x, p.y, p.z),
-                           (q.x, q.y, q.z, q.w))]
-        elif topic == self.joint_topic:
+        if topic == self.joint_topic:
             index = {name: i for i, name in enumerate(msg.name)}
             names = list(self.base.steer_joints) + list(self.base.drive_joints)
             if any(n not in index for n in names) or len(msg.position) < len(msg.name):
                 return                  # a partial JointState: the links wait for a full one
             n = self.base.n_wheels
             pos = [msg.position[index[name]] for name in names]
-            transforms = joint_transforms(self.base, pos[:n], pos[n:])
-        else:
-            return
-        self.bag.write('/tf', tf_message_cdr(stamp_ns, transforms), log_ns)
-        self.written += 1
+            self._links = joint_transforms(self.base, pos[:n], pos[n:])
+        elif topic == self.odom_topic:
+            p, q = msg.pose.pose.position, msg.pose.pose.orientation
+            transforms = [(msg.header.frame_id, msg.child_frame_id, (p.x, p.y, p.z),
+                           (q.x, q.y, q.z, q.w))] + (self._links or [])
+            self.bag.write('/tf', tf_message_cdr(stamp_ns, transforms), log_ns)
+            self.written += 1

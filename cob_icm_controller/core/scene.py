@@ -20,14 +20,15 @@ FAR = 20.0
 def icm_point(phi, theta, d_max: float) -> np.ndarray:
     """Return the ICM (x, y) in the base frame for (phi, theta), shape (..., 2) (eq 2, 6-8).
 
-    ``inf`` where theta = 0 (a translation).
+    Infinite where theta = 0 (a translation).
     """
     phi = np.asarray(phi, dtype=float)
     theta = np.asarray(theta, dtype=float)
-    with np.errstate(divide='ignore'):
+    with np.errstate(divide='ignore', invalid='ignore'):
         distance = d_max / np.tan(theta)
-    distance = np.where(np.abs(np.sin(theta)) < 1e-12, np.inf, distance)
-    return np.stack([-distance * np.sin(phi), distance * np.cos(phi)], axis=-1)
+        distance = np.where(np.abs(np.sin(theta)) < 1e-12, np.inf, distance)
+        xy = np.stack([-distance * np.sin(phi), distance * np.cos(phi)], axis=-1)
+    return np.where(np.isnan(xy), np.inf, xy)          # inf * 0 along an axis: still far
 
 
 def contact_points(model: BaseModel, steer_angle) -> np.ndarray:

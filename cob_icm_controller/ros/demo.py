@@ -161,6 +161,9 @@ class RecorderNode(Node):
         self.drive_joints = tuple(drive_joints)
         self.data = Recorded(len(self.steer_joints), len(self.drive_joints))
         self.command_topic = command_topic
+        #: writes /tf and /tf_static from the recorded odom and joint_states (bag.tf)
+        self.tf = None
+        self.derived = 0            # messages written that no node published (tf, URDF)
         qos = QoSProfile(depth=200, reliability=QOS.reliability, durability=QOS.durability,
                          history=QOS.history)
         self._subs = []
@@ -188,6 +191,10 @@ class RecorderNode(Node):
                 self.bag.write(name, data, log_ns,
                                source_ns if isinstance(source_ns, int) and source_ns > 0
                                else log_ns)
+            if self.tf is not None and name in self.tf.topics():
+                written = self.tf.written + self.tf.static_written
+                self.tf.record(name, deserialize_message(data, msg_type), log_ns)
+                self.derived += self.tf.written + self.tf.static_written - written
             if is_command and self.data.first_command_log_ns is None:
                 self.data.first_command_log_ns = log_ns
             if keep is not None:
@@ -207,6 +214,24 @@ class RecorderNode(Node):
     @staticmethod
     def _keep_vector(store: Spill, msg) -> None:
         store.append(convert.stamp_ns(msg.header.stamp), convert.vector3_array(msg))
+
+
+def record_scene(recorder: RecorderNode, bag, ctrl: IcmControllerNode) -> None:
+    """Write the robot description into the bag and have the recorder write /tf."""
+    from std_msgs.msg import String
+
+    from ..bag.tf import TfRecorder
+    from .odometry import STATIC_QOS
+    from .scene import DESCRIPTION_QOS
+    base = ctrl.settings.base
+    name = ctrl.scene_output.description_pub.topic_name
+    bag.add_topic(name, type_name(String), DESCRIPTION_QOS)
+    bag.write(name, String(data=ctrl.scene_output.description),
+              recorder.get_clock().now().nanoseconds)
+    recorder.derived += 1
+    recorder.tf = TfRecorder(bag, base, QOS, STATIC_QOS,
+                             odom_topic=ctrl.odometry_output.pub.topic_name,
+                             joint_topic='/joint_states')
 
 
 # ------------------------------------------------------------------------ metrics
@@ -527,7 +552,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         topics += [(p.topic_name, p.msg_type) for p in (
             ctrl.wheel_commands_pub, ctrl.icm_state_pub, ctrl.icm_target_pub,
             ctrl.cmd_vel_active_pub, ctrl.diagnostics_pub, fake.joint_states_pub,
-            fake.odom_pub, fake.slip_pub)]
+            fake.odom_pub, fake.slip_pub, ctrl.odometry_output.pub, ctrl.scene_output.pub)]
         if fake.clock_pub is not None:
             topics.append((fake.clock_pub.topic_name, fake.clock_pub.msg_type))
         published = count_publications(nodes, [name for name, _ in topics])
@@ -536,6 +561,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                 steer_joints=base.steer_joints, drive_joints=base.drive_joints,
                                 bag=bag, context=context, overrides={'use_sim_time': fast})
         nodes.append(recorder)
+        if bag is not None:            # what a viewer needs: the URDF and the transforms
+            record_scene(recorder, bag, ctrl)
 
         main_ex = SingleThreadedExecutor(context=context)
         for node in (ctrl, fake):
@@ -604,7 +631,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         metrics['clock_resends'] = sum(resends.values())
         recorded = dict(data.counts)
         published = dict(published)
-        messages = sum(recorded.values())
+        messages = sum(recorded.values()) + recorder.derived
         metrics.update({
             'messages_published': sum(published.values()), 'messages_recorded': messages,
             'count_mismatch_topics': sorted(t for t in recorded

@@ -7,9 +7,10 @@
 * visualization_msgs/MarkerArray on ``icm_markers`` once per cycle while something
   subscribes, in ``base_link``: the controlled ICM (a sphere; removed while the base
   translates and the ICM is beyond 20 m), each wheel's contact-point velocity for the
-  commanded twist (arrows), the singular points (spheres on the steering axes) and their
-  keep-out regions (line strips), and the commanded twist (an arrow from the centre, its
-  rotation as a text).
+  commanded twist (arrows) and the commanded twist (an arrow from the centre, its rotation
+  as a text); the singular points (spheres on the steering axes) and their keep-out regions
+  (line strips) never move, so they come with every :data:`STATIC_EVERY`-th array only
+  (markers stay until replaced): a tenth of the bytes in a recorded run.
 """
 
 from __future__ import annotations
@@ -32,6 +33,7 @@ DESCRIPTION_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
 ARROW_SCALE = 0.5        # s: a velocity arrow is as long as the way it covers in this time
 MARKER_Z = 0.01          # m, just above the ground
+STATIC_EVERY = 20        # cycles: the fixed markers once a second at 20 Hz
 
 
 def _color(r: float, g: float, b: float, a: float = 1.0) -> ColorRGBA:
@@ -55,6 +57,7 @@ class SceneOutput:
         self.description_pub.publish(String(data=self.description))
         self.pub = node.create_publisher(MarkerArray, 'icm_markers', qos)
         self._static = self._keep_out_markers(a, b)
+        self.published = 0
 
     def _marker(self, ns: str, mid: int, kind: int, color: ColorRGBA) -> Marker:
         m = Marker()
@@ -78,12 +81,15 @@ class SceneOutput:
             out.append(m)
         return out
 
-    def markers(self, icm, steer_angle, stamp_ns: int) -> MarkerArray:
-        """Return the markers for the controlled ICM (rho, phi, theta) and steering angles."""
+    def markers(self, icm, steer_angle, stamp_ns: int, fixed: bool = True) -> MarkerArray:
+        """Return the markers for the controlled ICM (rho, phi, theta) and steering angles.
+
+        ``fixed``: with the singular points and keep-out regions.
+        """
         rho, phi, theta = (float(v) for v in icm)
         twist = icm_to_twist(rho, phi, theta, self.model.d_max)
         stamp = convert.time_msg(stamp_ns)
-        out = list(self._static)
+        out = list(self._static) if fixed else []
         centre = self._marker('icm', 0, Marker.SPHERE, _color(0.1, 0.5, 1.0))
         x, y = icm_point(phi, theta, self.model.d_max)
         if rho > 1e-6 and math.hypot(x, y) <= FAR:
@@ -116,4 +122,6 @@ class SceneOutput:
     def publish(self, icm, steer_angle, stamp_ns: int) -> None:
         """Publish the markers (only while something subscribes)."""
         if self.pub.get_subscription_count():
-            self.pub.publish(self.markers(icm, steer_angle, stamp_ns))
+            fixed = self.published % STATIC_EVERY == 0
+            self.pub.publish(self.markers(icm, steer_angle, stamp_ns, fixed))
+            self.published += 1

@@ -70,15 +70,15 @@ def test_bag_with_tf_reads_back_with_rosbags(tmp_path) -> None:
         odom.header.stamp.sec, odom.header.stamp.nanosec = 3, 250
         odom.pose.pose.position.x, odom.pose.pose.position.y = 1.5, -0.25
         odom.pose.pose.orientation.z, odom.pose.pose.orientation.w = 0.6, 0.8
-        tf.record('/odom', odom, 3_000_000_250)
+        tf.record('/odom', odom, 3_000_000_250)                 # no joints yet: base only
         js = JointState()
         js.header.stamp.sec = 4
         js.name = list(base.steer_joints) + list(base.drive_joints)
         js.position = [0.1, 0.2, 0.3, 0.4, 1.0, 2.0, 3.0, 4.0]
         tf.record('/joint_states', js, 4_000_000_000)
-        js.name = js.name[:3]                                   # partial: no transforms
-        js.position = js.position[:3]
-        tf.record('/joint_states', js, 4_100_000_000)
+        partial = JointState(name=js.name[:3], position=js.position[:3])
+        tf.record('/joint_states', partial, 4_050_000_000)       # partial: links kept
+        tf.record('/odom', odom, 4_100_000_000)
     store = get_typestore(Stores.ROS2_JAZZY)
     with AnyReader([tmp_path / 'bag'], default_typestore=store) as reader:
         got = [(c.topic, reader.deserialize(raw, c.msgtype))
@@ -91,7 +91,9 @@ def test_bag_with_tf_reads_back_with_rosbags(tmp_path) -> None:
     assert (first.header.stamp.sec, first.header.stamp.nanosec) == (3, 250)
     assert (first.transform.translation.x, first.transform.translation.y) == (1.5, -0.25)
     assert (first.transform.rotation.z, first.transform.rotation.w) == (0.6, 0.8)
-    links = got[2][1].transforms
+    assert len(got[1][1].transforms) == 1
+    links = got[2][1].transforms[1:]
+    assert got[2][1].transforms[0].child_frame_id == 'base_link'
     want = joint_transforms(base, [0.1, 0.2, 0.3, 0.4], [1.0, 2.0, 3.0, 4.0])
     assert [(t.header.frame_id, t.child_frame_id) for t in links] == [w[:2] for w in want]
     for t, w in zip(links, want):

@@ -17,7 +17,8 @@ from cob_icm_controller.core.sim import simulate
 from cob_icm_controller.ros.demo import run_demo
 
 TOPICS = {'/cmd_vel', '/wheel_commands', '/joint_states', '/odom', '/icm_state', '/icm_target',
-          '/cmd_vel_active', '/wheel_slip', '/diagnostics', '/clock'}
+          '/cmd_vel_active', '/wheel_slip', '/diagnostics', '/clock', '/fake_base/odom',
+          '/icm_markers', '/tf', '/tf_static', '/robot_description'}
 
 
 def test_fast_demo_reproduces_the_core_closed_loop_through_the_topics(tmp_path):

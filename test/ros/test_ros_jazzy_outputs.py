@@ -78,12 +78,15 @@ def test_markers_show_icm_wheels_keep_out_and_command(rig):
     r = rig({'icm_markers': MarkerArray, 'icm_state': Vector3Stamped})
     r.run_for(1.5, lambda t: r.tap.twist('cmd_vel', 0.3, 0.0, 0.5) if t % MS50 == 0 else None)
     r.flush()
-    last = r.tap.got['icm_markers'][-1]
+    arrays = r.tap.got['icm_markers']
+    last = arrays[-1]
+    fixed = [k for k, a in enumerate(arrays) if any(m.ns == 'keep_out' for m in a.markers)]
+    assert fixed == list(range(0, len(arrays), 20))    # the fixed markers once a second
     by_ns: dict = {}
-    for m in last.markers:
+    for m in last.markers + arrays[fixed[-1]].markers:
         by_ns.setdefault(m.ns, []).append(m)
         assert m.header.frame_id == 'base_link'
-    assert len(by_ns['contact_velocity']) == 4
+    assert len(by_ns['contact_velocity']) == 8           # last + the last fixed one's
     assert len(by_ns['keep_out']) == 8 and len(by_ns['singular_points']) == 4
     icm = by_ns['icm'][0]
     assert icm.action == Marker.ADD
@@ -100,7 +103,7 @@ def test_markers_show_icm_wheels_keep_out_and_command(rig):
     twist = icm_to_twist(v.x, v.y, v.z, BASE.d_max)
     assert cmd.points[1].x == pytest.approx(0.5 * twist[0], abs=1e-9)
     # a wheel's contact velocity is perpendicular to the line from the ICM to its contact point
-    for arrow in by_ns['contact_velocity']:
+    for arrow in by_ns['contact_velocity'][:4]:
         p, q = arrow.points
         v = np.array([q.x - p.x, q.y - p.y])
         lever = np.array([p.x - icm.pose.position.x, p.y - icm.pose.position.y])

@@ -1,0 +1,43 @@
+"""A demo bag carries what a viewer needs: /tf, /tf_static, robot_description, icm_markers."""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from cob_icm_controller.ros.demo import run_demo
+
+
+def test_demo_bag_has_tf_robot_description_and_markers_rosbags_decodes(tmp_path):
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+    result = run_demo('fig8', duration=3.0, out=tmp_path, fast=True, record=True, plot=False)
+    assert result.metrics['count_mismatch_topics'] == []
+    store = get_typestore(Stores.ROS2_JAZZY)
+    got: dict = {}
+    with AnyReader([result.bag], default_typestore=store) as reader:
+        wanted = [c for c in reader.connections if c.topic in (
+            '/tf', '/tf_static', '/robot_description', '/icm_markers', '/odom')]
+        for conn, _, raw in reader.messages(connections=wanted):
+            got.setdefault(conn.topic, []).append(reader.deserialize(raw, conn.msgtype))
+    urdf = ET.fromstring(got['/robot_description'][0].data)
+    assert 'fl_caster_rotation_joint' in {j.get('name') for j in urdf.iter('joint')}
+    assert len(got['/tf_static']) == 1
+    tf = got['/tf']
+    assert len(tf) == len(got['/odom'])                   # one per odometry message
+    children = [t.child_frame_id for t in tf[-1].transforms]
+    assert children[0] == 'base_link' and len(children) == 9
+    # odom -> base_link in /tf is the controller's odometry of the same stamp
+    odom = got['/odom'][-1]
+    base = tf[-1].transforms[0]
+    assert (base.header.stamp.sec, base.header.stamp.nanosec) == (
+        odom.header.stamp.sec, odom.header.stamp.nanosec)
+    assert base.transform.translation.x == odom.pose.pose.position.x
+    assert math.hypot(base.transform.translation.x, base.transform.translation.y) > 0.3
+    # the steering links turn: their yaw at the end is not the start's
+    yaw = [2 * math.atan2(t.transform.rotation.z, t.transform.rotation.w)
+           for t in tf[-1].transforms[1::2]]
+    assert np.max(np.abs(yaw)) > 0.1
+    assert got['/icm_markers'] and any(m.ns == 'keep_out' for m in got['/icm_markers'][0].markers)
