@@ -143,8 +143,15 @@ def cmd_record(args: Any) -> int:
         context = _ros_context(args.ros_args)
         try:
             from rclpy.executors import SingleThreadedExecutor
+            # /tf and /tf_static from the recorded odom and joint_states (no tf2_msgs here)
+            from ..core.base import BaseConfig
+            from .tf import LiveTf
+            live_tf = LiveTf(BaseConfig())
             recorder = Recorder(context, output, None if args.all else args.topics,
-                                compression=args.compression, use_sim_time=args.use_sim_time)
+                                compression=args.compression, use_sim_time=args.use_sim_time,
+                                on_message=live_tf)
+            live_tf.attach(recorder._writer, recorder.node.resolve_topic_name('odom'),
+                           recorder.node.resolve_topic_name('joint_states'))
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(recorder.node)
             recorder.start()

@@ -106,3 +106,39 @@ class TfRecorder:
                            (q.x, q.y, q.z, q.w))] + (self._links or [])
             self.bag.write('/tf', tf_message_cdr(stamp_ns, transforms), log_ns)
             self.written += 1
+
+
+class LiveTf:
+    """The live recorder's ``on_message`` hook: /tf from the odom and joint_states it records.
+
+    Only where tf2_msgs is not importable: with it, the nodes publish /tf themselves and the
+    recorder takes that like any other topic.
+    """
+
+    def __init__(self, base: BaseConfig) -> None:
+        """Keep the base whose links the joint states move."""
+        self.base = base
+        self.tf: TfRecorder | None = None
+        self._classes: dict = {}
+
+    def attach(self, writer, odom_topic: str = '/odom',
+               joint_topic: str = '/joint_states') -> bool:
+        """Start writing /tf into ``writer`` (a BagWriter); False where tf2_msgs exists."""
+        try:
+            import tf2_msgs.msg  # noqa: F401
+            return False
+        except ImportError:
+            pass
+        from .schema import message_class
+        self._classes = {odom_topic: message_class('nav_msgs/msg/Odometry'),
+                         joint_topic: message_class('sensor_msgs/msg/JointState')}
+        self.tf = TfRecorder(writer, self.base, odom_topic=odom_topic, joint_topic=joint_topic)
+        return True
+
+    def __call__(self, topic: str, data: bytes, log_ns: int) -> None:
+        """Take one recorded message (CDR bytes)."""
+        cls = self._classes.get(topic)
+        if cls is None or self.tf is None:
+            return
+        from rclpy.serialization import deserialize_message
+        self.tf.record(topic, deserialize_message(data, cls), log_ns)

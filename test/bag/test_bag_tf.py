@@ -120,3 +120,58 @@ def test_cdr_alignment_for_any_frame_name_lengths(frames) -> None:
 def test_tf_message_hash_agrees_with_rosbags() -> None:
     from rosbags.typesys import Stores, get_typestore
     assert get_typestore(Stores.ROS2_JAZZY).hash_rihs01(TF_TYPE) == TF_MESSAGE_HASH
+
+
+def test_live_recorder_writes_tf_from_odom_and_joint_states(tmp_path) -> None:
+    """The live Recorder with the LiveTf hook: /tf in the bag, decoded by rosbags."""
+    import time
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from nav_msgs.msg import Odometry
+    from sensor_msgs.msg import JointState
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    from cob_icm_controller.bag.recorder import Recorder
+    from cob_icm_controller.bag.tf import LiveTf
+
+    ctx = Context()
+    rclpy.init(args=[], context=ctx)
+    try:
+        base = BaseConfig()
+        live = LiveTf(base)
+        recorder = Recorder(ctx, tmp_path / 'live', ['odom', 'joint_states'], on_message=live)
+        assert live.attach(recorder._writer)
+        node = Node('publisher', context=ctx)
+        odom_pub = node.create_publisher(Odometry, 'odom', 10)
+        joint_pub = node.create_publisher(JointState, 'joint_states', 10)
+        ex = SingleThreadedExecutor(context=ctx)
+        ex.add_node(node)
+        ex.add_node(recorder.node)
+        recorder.start()
+        js = JointState(name=list(base.steer_joints) + list(base.drive_joints),
+                        position=[0.5] * 8)
+        odom = Odometry()
+        odom.header.frame_id, odom.child_frame_id = 'odom', 'base_link'
+        odom.pose.pose.position.x = 2.0
+        deadline = time.monotonic() + 10.0
+        while live.tf.written < 3:
+            assert time.monotonic() < deadline, 'no /tf written'
+            joint_pub.publish(js)
+            odom_pub.publish(odom)
+            ex.spin_once(timeout_sec=0.05)
+        recorder.close()
+        ex.shutdown(timeout_sec=0.1)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+    store = get_typestore(Stores.ROS2_JAZZY)
+    with AnyReader([tmp_path / 'live'], default_typestore=store) as reader:
+        tf = [reader.deserialize(raw, c.msgtype) for c, _, raw in reader.messages()
+              if c.topic == '/tf']
+    assert len(tf) >= 3
+    assert tf[-1].transforms[0].transform.translation.x == 2.0
+    assert len(tf[-1].transforms) == 9          # base_link and the eight links
