@@ -52,6 +52,7 @@ setup(
             f'teleop_keyboard = {PACKAGE}.ros.teleop_keyboard:main',
             f'teleop_joy = {PACKAGE}.ros.teleop_joy:main',
             f'scenario_player = {PACKAGE}.ros.scenario_player:main',
+            f'foxglove_view = {PACKAGE}.ros.live_view:main',
             f'cob-icm = {PACKAGE}.cli:main',
         ],
     },
