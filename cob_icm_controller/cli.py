@@ -68,6 +68,13 @@ def _natural(text: str) -> int:
     return value
 
 
+def _port(text: str) -> int:
+    value = _natural(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f'a port is at most 65535, got {text!r}')
+    return value
+
+
 def _count(text: str) -> int:
     try:
         value = int(text)
@@ -159,7 +166,7 @@ def cmd_demo(args) -> int:
     try:
         result = run_demo(args.scenario, duration=args.duration, seed=args.seed,
                           controller=args.controller, out=args.out, fast=args.fast,
-                          config=args.config, progress=True)
+                          config=args.config, progress=True, foxglove=args.foxglove)
     except DemoError as exc:
         raise CliError(str(exc)) from None
     m = result.metrics
@@ -241,6 +248,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='print the metrics as one JSON object, last on stdout')
     p.add_argument('--config', default=None,
                    help='parameter file or layout name (default: config/cob3.yaml)')
+    p.add_argument('--foxglove', nargs='?', const=8765, default=None, type=_port,
+                   metavar='PORT', help='also serve the run live to the Foxglove app on '
+                   'ws://127.0.0.1:PORT (default 8765)')
     p.set_defaults(func=cmd_demo)
 
     from .core.scenarios import STANDARD

@@ -501,7 +501,8 @@ def _progress_printer(label: str, total: float, enabled: bool,
 def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int | None = None,
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
              config: str | None = None, record: bool = True, plot: bool = True,
-             progress: bool = False, reaction_timeout: float = 30.0) -> DemoResult:
+             progress: bool = False, reaction_timeout: float = 30.0,
+             foxglove: int | None = None) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
 
     ``reaction_timeout`` (s, wall) is how long a lockstep stage may take before the run is
@@ -509,6 +510,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     heavily loaded machine (load 5 to 7 on 2 cores) ended with a stage not reached in time
     (cause not established; a resend by Fast DDS's reliable protocol, whose heartbeats are
     seconds apart, is a candidate).
+
+    ``foxglove`` (a port; 0: any free one) also serves the run live to the Foxglove app
+    (:mod:`.live_view`) while it runs.
 
     Raises DemoError (one line) for unusable arguments, parameters or output paths.
     """
@@ -527,7 +531,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     bag = None
     recorder = None
     resends: dict = {}
-    ctrl = player = fake = None
+    ctrl = player = fake = view = None
     try:
         try:
             fake = FakeBaseNode(context=context, external_stepping=fast,
@@ -544,6 +548,14 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                 'd_max': ctrl.settings.model.d_max,
                 'rate_hz': ctrl.settings.rate_hz})
             nodes.append(player)
+            view = None
+            if foxglove is not None:
+                from .live_view import LiveViewNode
+                view = LiveViewNode(context=context, overrides={
+                    'port': int(foxglove), 'use_sim_time': fast})
+                nodes.append(view)
+                print(f'serving the run to Foxglove on ws://127.0.0.1:{view.port}',
+                      file=sys.stderr, flush=True)
         except StartupError as exc:
             raise DemoError(str(exc)) from None
         name = run_name(scene.name, out)
@@ -577,6 +589,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         else:
             main_ex.add_node(player)
             main_ex.add_node(recorder)
+        if view is not None:
+            (record_ex if fast else main_ex).add_node(view)
         connected = (lambda: player.publisher.get_subscription_count() >= 2
                      and ctrl.wheel_commands_pub.get_subscription_count() >= 2
                      and fake.joint_states_pub.get_subscription_count() >= 2)
@@ -660,6 +674,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         for executor in executors:
             executor.shutdown(timeout_sec=0.1)
         for node in nodes:
+            close = getattr(node, 'close', None) if node is view else None
+            if close is not None:
+                close()                  # the live view's server
             node.destroy_node()
         rclpy.try_shutdown(context=context)
         if recorder is not None:

@@ -37,32 +37,46 @@ class Client:
         self.thread.start()
 
     async def _run(self) -> None:
-        try:
-            async with websockets.connect(f'ws://127.0.0.1:{self.port}',
-                                          subprotocols=['foxglove.sdk.v1']) as ws:
-                subscribed = set()
-                deadline = time.monotonic() + 20.0
-                while not self.done.is_set() and time.monotonic() < deadline:
-                    try:
-                        frame = await asyncio.wait_for(ws.recv(), 0.2)
-                    except asyncio.TimeoutError:
-                        continue
-                    if isinstance(frame, bytes):
-                        self.binary.append(frame)
-                        continue
-                    msg = json.loads(frame)
-                    if msg.get('op') == 'serverInfo':
-                        self.server_info = msg
-                    elif msg.get('op') == 'advertise':
-                        for ch in msg['channels']:
-                            self.channels[ch['id']] = ch
-                        want = [{'id': cid, 'channelId': cid} for cid, ch in self.channels.items()
-                                if ch['topic'] in self.topics and cid not in subscribed]
-                        if want:
-                            subscribed.update(w['id'] for w in want)
-                            await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': want}))
-        except Exception as exc:       # noqa: BLE001 - reported by the test
-            self.error = exc
+        deadline = time.monotonic() + 30.0
+        while not self.done.is_set():                 # until the server is up
+            try:
+                await self._session()
+                return
+            except OSError as exc:                    # refused: not listening yet
+                if time.monotonic() > deadline:
+                    self.error = exc
+                    return
+                await asyncio.sleep(0.05)
+            except Exception as exc:       # noqa: BLE001 - reported by the test
+                self.error = exc
+                return
+
+    async def _session(self) -> None:
+        async with websockets.connect(f'ws://127.0.0.1:{self.port}',
+                                      subprotocols=['foxglove.sdk.v1']) as ws:
+            subscribed = set()
+            deadline = time.monotonic() + 20.0
+            while not self.done.is_set() and time.monotonic() < deadline:
+                try:
+                    frame = await asyncio.wait_for(ws.recv(), 0.2)
+                except asyncio.TimeoutError:
+                    continue
+                except websockets.exceptions.ConnectionClosed:
+                    return                              # the server went: the run ended
+                if isinstance(frame, bytes):
+                    self.binary.append(frame)
+                    continue
+                msg = json.loads(frame)
+                if msg.get('op') == 'serverInfo':
+                    self.server_info = msg
+                elif msg.get('op') == 'advertise':
+                    for ch in msg['channels']:
+                        self.channels[ch['id']] = ch
+                    want = [{'id': cid, 'channelId': cid} for cid, ch in self.channels.items()
+                            if ch['topic'] in self.topics and cid not in subscribed]
+                    if want:
+                        subscribed.update(w['id'] for w in want)
+                        await ws.send(json.dumps({'op': 'subscribe', 'subscriptions': want}))
 
     def received(self) -> dict:
         """Return {topic: count} of the binary messages (opcode 1) received."""
@@ -109,3 +123,25 @@ def test_a_port_out_of_range_is_one_line(context):
     from cob_icm_controller.ros.runtime import StartupError
     with pytest.raises(StartupError, match='port'):
         LiveViewNode(context=context, overrides={'port': 70000})
+
+
+def test_demo_serves_its_run_to_a_websocket_client(tmp_path):
+    """cob-icm demo --foxglove: the client receives the run's transforms while it runs."""
+    from cob_icm_controller.ros.demo import run_demo
+    port = free_port()
+    client = Client(port, ['/tf', '/odom'])
+    box = {}
+    try:
+        # the client retries until the demo's server is up; the demo runs 4 s of real time
+        def run():
+            box['result'] = run_demo('fig8', duration=4.0, out=tmp_path, fast=False,
+                                     record=False, plot=False, foxglove=port)
+        thread = threading.Thread(target=run)
+        thread.start()
+        thread.join(60.0)
+        assert client.error is None, client.error
+        assert 'result' in box
+        counts = client.received()
+        assert counts.get('/tf', 0) > 10 and counts.get('/odom', 0) > 10, counts
+    finally:
+        client.close()
