@@ -41,3 +41,18 @@ def test_demo_bag_has_tf_robot_description_and_markers_rosbags_decodes(tmp_path)
            for t in tf[-1].transforms[1::2]]
     assert np.max(np.abs(yaw)) > 0.1
     assert got['/icm_markers'] and any(m.ns == 'keep_out' for m in got['/icm_markers'][0].markers)
+
+
+def test_scene_figure_renders_a_demo_bag_and_reads_the_urdf(tmp_path):
+    from cob_icm_controller.core.base import BaseConfig
+    from cob_icm_controller.core.description import urdf_text
+    from cob_icm_controller.scene_figure import base_from_urdf, main
+    wide = BaseConfig(axes=((0.4, 0.3), (-0.4, 0.3), (-0.4, -0.3), (0.4, -0.3)),
+                      wheel_offset=0.03)
+    got = base_from_urdf(urdf_text(wide), BaseConfig())
+    assert got.axes == wide.axes and got.wheel_offset == 0.03
+    result = run_demo('fig8', duration=2.0, out=tmp_path, fast=True, record=True, plot=False)
+    out = tmp_path / 'scene.png'
+    assert main([str(result.bag), '-o', str(out), '--at', '1.5']) == 0
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and out.stat().st_size > 10_000
+    assert main([str(tmp_path / 'missing'), '-o', str(out)]) == 1
