@@ -238,6 +238,9 @@ def cmd_replay(args: Any) -> int:
                             twist_topics=args.twist or [], start_delay=args.delay)
             executor = SingleThreadedExecutor(context=context)
             executor.add_node(player.node)
+            if player.unplayable:
+                print(f"  left out (message type not installed here): "
+                      f"{', '.join(player.unplayable)}", file=sys.stderr)
             for source, (destination, type_name) in sorted(player.routes.items()):
                 if destination != source:
                     print(f'  {source} -> {destination} ({type_name})', file=sys.stderr)

@@ -67,6 +67,15 @@ def parse_remap(text: str) -> tuple[str, str]:
     return src.strip(), dst.strip()
 
 
+def _importable(type_name: str) -> bool:
+    """Return whether the Python class of a message type can be imported here."""
+    try:
+        message_class(canonical_type_name(type_name))
+    except BagError:
+        return False
+    return True
+
+
 def _absolute(name: str) -> str:
     """Return a recorded-topic name in the absolute form the bag stores."""
     return name if name.startswith('/') else '/' + name
@@ -207,6 +216,15 @@ class Player:
 
         if topics is None:
             selected = [name for name in sorted(types) if name != CLOCK_TOPIC]
+            # all topics: those whose type this install lacks (tf2_msgs from the PyPI
+            # wheels) are left out and named in `unplayable`, not a reason to refuse the bag
+            self.unplayable = [name for name in selected if not _importable(types[name])]
+            selected = [name for name in selected if name not in self.unplayable]
+            if self.unplayable and not selected:       # nothing left to play: say why
+                try:
+                    message_class(canonical_type_name(types[self.unplayable[0]]))
+                except BagError as err:
+                    raise BagError(f"cannot replay '{self.unplayable[0]}': {err}") from None
         else:
             selected = [known(_absolute(str(t)), 'topic') for t in topics]
         for src in rules:
@@ -230,6 +248,9 @@ class Player:
                 raise BagError(f"topics of types {other} and {route.publish_type} cannot both "
                                f"be published on '{route.destination}'")
         return routes
+
+    #: topics of the bag left out because their message type is not importable here
+    unplayable: list = []
 
     def _create_publishers(self) -> None:
         """Create one publisher per destination, with the recorded QoS."""

@@ -6,6 +6,7 @@ import math
 import xml.etree.ElementTree as ET
 
 import numpy as np
+import pytest
 
 from cob_icm_controller.ros.demo import run_demo
 
@@ -56,3 +57,20 @@ def test_scene_figure_renders_a_demo_bag_and_reads_the_urdf(tmp_path):
     assert main([str(result.bag), '-o', str(out), '--at', '1.5']) == 0
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and out.stat().st_size > 10_000
     assert main([str(tmp_path / 'missing'), '-o', str(out)]) == 1
+
+
+def test_replay_of_a_demo_bag_leaves_out_what_it_cannot_publish(tmp_path, context):
+    """/tf without tf2_msgs: left out and named, the rest of the bag plays."""
+    from cob_icm_controller.bag.player import Player
+    pytest.importorskip('cob_icm_controller.bag.tf')
+    result = run_demo('fig8', duration=1.0, out=tmp_path, fast=True, record=True, plot=False)
+    player = Player(context, result.bag)
+    try:
+        try:
+            import tf2_msgs.msg  # noqa: F401
+            assert player.unplayable == []
+        except ImportError:
+            assert player.unplayable == ['/tf', '/tf_static']
+        assert {'/odom', '/robot_description', '/icm_markers'} <= set(player.routes)
+    finally:
+        player.close()
