@@ -2,9 +2,12 @@
 
 Topics (relative names; QoS reliable, volatile, depth 10):
 
-* subscribes geometry_msgs/Twist on each of ``sources`` (default ``cmd_vel/joy`` 100,
-  ``cmd_vel/arm`` 50, ``cmd_vel/nav`` 10, ``cmd_vel`` 0) and sensor_msgs/JointState on
-  ``joint_states``;
+* subscribes geometry_msgs/Twist or TwistStamped (whichever the publishers send, see
+  :mod:`.sources`) on each of ``sources`` (default ``cmd_vel/joy`` 100, ``cmd_vel/arm`` 50,
+  ``cmd_vel/nav`` 10, ``cmd_vel`` 0) and sensor_msgs/JointState on ``joint_states``;
+* publishes the odometry (:mod:`.odometry`), ``robot_description`` and ``icm_markers``
+  (:mod:`.scene`); with ``output: forward`` the set points as ros2_control forward
+  commands (:mod:`.forward`) instead of wheel_commands;
 * publishes trajectory_msgs/JointTrajectory on ``wheel_commands``, geometry_msgs/
   Vector3Stamped on ``icm_state`` and ``icm_target`` (x = rho, y = phi, z = theta),
   geometry_msgs/TwistStamped on ``cmd_vel_active`` and diagnostic_msgs/DiagnosticArray on

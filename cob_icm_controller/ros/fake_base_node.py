@@ -3,7 +3,8 @@
 Topics (relative names; QoS reliable, volatile, depth 10):
 
 * subscribes trajectory_msgs/JointTrajectory on ``wheel_commands`` (mapped by joint name;
-  wrong names or lengths are refused with a logged reason);
+  wrong names or lengths are refused with a logged reason), and std_msgs/Float64MultiArray
+  on ``steer_controller/commands`` and ``drive_controller/commands`` (:mod:`.forward`);
 * publishes sensor_msgs/JointState on ``joint_states`` (eight joints, position and
   velocity), nav_msgs/Odometry on ``fake_base/odom`` (its ground truth, ``odom_frame`` -> ``base_frame``, pose
   integrated from the forward-kinematics twist) and std_msgs/Float64 on ``wheel_slip``, once
