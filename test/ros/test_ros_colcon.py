@@ -14,7 +14,7 @@ from ros_testlib import REPO
 
 PACKAGE = 'cob_icm_controller'
 EXECUTABLES = ('icm_controller', 'fake_base', 'teleop_keyboard', 'teleop_joy',
-               'scenario_player', 'cob-icm')
+               'scenario_player', 'foxglove_view', 'cob-icm')
 COPY_IGNORE = shutil.ignore_patterns('.venv', '.git', 'runs', 'build', 'install', 'log',
                                      '__pycache__', '*.egg-info', '.pytest_cache',
                                      '.hypothesis', 'test', 'benchmarks', 'figs')
@@ -75,6 +75,8 @@ def test_ament_index_finds_the_installed_executables(install):
     assert module.is_relative_to(install)                   # the installed code is imported
     assert (share / 'package.xml').is_file()
     assert (share / 'config' / 'cob3.yaml').is_file()
+    for installed in ('urdf/cob3.urdf', 'launch/cob3.launch.py', 'foxglove/cob3_layout.json'):
+        assert (share / installed).is_file(), installed
     assert (prefix / 'share' / 'ament_index' / 'resource_index' / 'packages' / PACKAGE).is_file()
     for exe in EXECUTABLES:                                 # what `ros2 run` executes
         assert os.access(prefix / 'lib' / PACKAGE / exe, os.X_OK), exe
