@@ -25,7 +25,7 @@ from .base import BaseModel
 TWIST_VARIANCE_FLOOR = 1e-6
 
 
-def integrate_pose(pose, twist, dt: float) -> np.ndarray:
+def integrate_pose(pose, twist, dt: float) -> list[float]:
     """Return the pose (x, y, yaw) after moving with body twist (v_x, v_y, omega) for dt s.
 
     Exact for a constant twist: the base follows a circular arc (a line when omega = 0).
@@ -41,7 +41,49 @@ def integrate_pose(pose, twist, dt: float) -> np.ndarray:
     dy = cos_term * vx + sin_term * vy
     c, s = math.cos(yaw), math.sin(yaw)
     yaw_new = math.atan2(math.sin(yaw + turn), math.cos(yaw + turn))
-    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, yaw_new])
+    return [x + c * dx - s * dy, y + s * dx + c * dy, yaw_new]
+
+
+def forward_values(model: BaseModel, steer_angle, steer_rate, drive_rate, xs=None, ys=None
+                   ) -> tuple[tuple[float, float, float], float]:
+    """Return :meth:`BaseModel.forward` (twist, slip) for one wheel state, on Python floats.
+
+    The same least-squares fit, its 3 x 3 normal equations eliminated by hand: numpy's
+    per-call overhead made the array form cost about 100 us a measurement, at the 100 Hz of
+    joint_states.  ``xs``, ``ys``: :meth:`BaseModel.geometry_lists`, if the caller keeps them.
+    """
+    if xs is None:
+        xs, ys = model.geometry_lists()
+    x, y, d_w, r, k = xs, ys, model.d_w, model.r, model.coupling
+    n = len(x)
+    s_bx = s_by = s_m = s_cx = s_cy = s_cc = 0.0
+    cxs, cys, bxs, bys = [], [], [], []
+    for i in range(n):
+        psi, ws = float(steer_angle[i]), float(steer_rate[i])
+        c, s = math.cos(psi), math.sin(psi)
+        cx, cy = x[i] - d_w * s, y[i] + d_w * c            # contact point, m
+        speed = r * (float(drive_rate[i]) - k * ws) + d_w * ws
+        bx, by = speed * c, speed * s
+        s_bx += bx
+        s_by += by
+        s_m += cx * by - cy * bx
+        s_cx += cx
+        s_cy += cy
+        s_cc += cx * cx + cy * cy
+        cxs.append(cx)
+        cys.append(cy)
+        bxs.append(bx)
+        bys.append(by)
+    # rows 1 and 2: n vx - Sy w = Sbx, n vy + Sx w = Sby; row 3 then gives w
+    w = (s_m + (s_cy * s_bx - s_cx * s_by) / n) / (s_cc - (s_cx * s_cx + s_cy * s_cy) / n)
+    vx = (s_bx + s_cy * w) / n
+    vy = (s_by - s_cx * w) / n
+    residual = 0.0
+    for cx, cy, bx, by in zip(cxs, cys, bxs, bys):
+        rx = bx - (vx - w * cy)
+        ry = by - (vy + w * cx)
+        residual += rx * rx + ry * ry
+    return (vx, vy, w), math.sqrt(residual / n)
 
 
 class WheelOdometry:
@@ -53,13 +95,23 @@ class WheelOdometry:
         self._lever = float(np.sqrt(np.mean(model.x ** 2 + model.y ** 2)))   # m
         self.reset()
 
+    @property
+    def model(self) -> BaseModel:
+        """Return the base model the wheel states are read with."""
+        return self._model
+
+    @model.setter
+    def model(self, model: BaseModel) -> None:
+        self._model = model
+        self._xs, self._ys = model.geometry_lists()        # for forward_values
+
     def reset(self, pose=(0.0, 0.0, 0.0)) -> None:
         """Put the base at ``pose`` (x, y, yaw) and forget the last measurement."""
-        self.pose = np.array(pose, dtype=float)
-        self.twist = np.zeros(3)
+        self.pose = [float(v) for v in pose]                # x, y, yaw
+        self.twist = [0.0, 0.0, 0.0]                        # v_x, v_y, omega
         self.slip = 0.0
-        self.pose_variance = np.zeros(3)          # x, y, yaw
-        self.twist_variance = np.full(3, TWIST_VARIANCE_FLOOR)
+        self.pose_variance = [0.0, 0.0, 0.0]                # x, y, yaw
+        self.twist_variance = [TWIST_VARIANCE_FLOOR] * 3
         self.last_ns: int | None = None
         self.updates = 0
 
@@ -71,16 +123,18 @@ class WheelOdometry:
         """
         if self.last_ns is not None and t_ns <= self.last_ns:
             return False
-        twist, slip = self.model.forward(steer_angle, steer_rate, drive_rate)
-        twist = np.asarray(twist, dtype=float)
-        slip = float(slip)
+        twist, slip = forward_values(self.model, steer_angle, steer_rate, drive_rate,
+                                     self._xs, self._ys)
         linear = slip * slip + TWIST_VARIANCE_FLOOR
-        self_var = np.array([linear, linear, linear / (self._lever * self._lever)])
+        variance = (linear, linear, linear / (self._lever * self._lever))
         if self.last_ns is not None:
             dt = (t_ns - self.last_ns) * 1e-9
-            self.pose = integrate_pose(self.pose, 0.5 * (self.twist + twist), dt)
-            self.pose_variance = self.pose_variance + self_var * dt * dt
-        self.twist, self.slip, self.twist_variance = twist, slip, self_var
+            last = self.twist
+            self.pose = integrate_pose(self.pose, [0.5 * (a + b) for a, b in zip(last, twist)],
+                                       dt)
+            dt2 = dt * dt
+            self.pose_variance = [p + v * dt2 for p, v in zip(self.pose_variance, variance)]
+        self.twist, self.slip, self.twist_variance = list(twist), slip, list(variance)
         self.last_ns = int(t_ns)
         self.updates += 1
         return True

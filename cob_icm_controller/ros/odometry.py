@@ -73,7 +73,7 @@ class OdometryOutput:
         self.pub = node.create_publisher(Odometry, 'odom', qos)
         self.msg = Odometry()
         self.msg.header.frame_id, self.msg.child_frame_id = odom_frame, base_frame
-        self.state = None
+        self.state = None       # (steer angles, drive angles) of the latest measurement
         self.tf_pub = self.tf_static_pub = None
         if TFMessage is not None:
             self.tf_pub = node.create_publisher(TFMessage, '/tf', qos)
@@ -86,10 +86,13 @@ class OdometryOutput:
         if not feedback.complete:
             return
         stamp = header_stamp_ns(raw)
-        state = feedback.state()
-        if self.odometry.update(state.steer_angle, state.steer_rate, state.drive_rate,
+        # the feedback's own lists (positions, velocities: steer joints, then drive joints):
+        # no arrays built at the joint_states rate
+        n = len(feedback.names) // 2
+        position, velocity = feedback._position, feedback._velocity
+        if self.odometry.update(position[:n], velocity[:n], velocity[n:],
                                 now_ns if stamp is None else stamp):
-            self.state = state
+            self.state = (position[:n], position[n:])
 
     def publish(self) -> None:
         """Publish odom (and /tf) for the latest measurement, if there is one."""
@@ -111,6 +114,5 @@ class OdometryOutput:
             self.pub.publish(msg)
         if self.tf_pub is not None and self.state is not None:
             transforms = [odom_transform(odo.pose, self.odom_frame, self.base_frame)]
-            transforms += joint_transforms(self.base, self.state.steer_angle,
-                                           self.state.drive_angle, self.base_frame)
+            transforms += joint_transforms(self.base, *self.state, self.base_frame)
             self.tf_pub.publish(TFMessage(transforms=transform_msgs(transforms, odo.last_ns)))

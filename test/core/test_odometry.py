@@ -89,3 +89,18 @@ def test_odometry_follows_a_plant_driven_on_a_curve() -> None:
         last = now
     np.testing.assert_allclose(odom.pose, truth, atol=1e-12)
     assert np.hypot(*odom.pose[:2]) > 0.3
+
+
+@pytest.mark.parametrize('config', [BaseConfig(), BaseConfig(
+    axes=((0.3, 0.0), (-0.2, 0.25), (-0.2, -0.25)), wheel_offset=-0.03,
+    steer_drive_coupling=-0.7)])
+def test_float_fit_equals_the_model_forward_kinematics(config) -> None:
+    from cob_icm_controller.core.odometry import forward_values
+    model = BaseModel(config)
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        steer, steer_rate, drive = rng.uniform(-4, 4, (3, model.n))
+        twist, slip = forward_values(model, steer, steer_rate, drive)
+        want, want_slip = model.forward(steer, steer_rate, drive)
+        np.testing.assert_allclose(twist, want, rtol=1e-12, atol=1e-12)
+        assert slip == pytest.approx(float(want_slip), rel=1e-9, abs=1e-12)
