@@ -22,14 +22,20 @@ setup(
         ('share/ament_index/resource_index/packages', [f'resource/{PACKAGE}']),
         (f'share/{PACKAGE}', ['package.xml']),
         (f'share/{PACKAGE}/config', sorted(glob('config/*.yaml'))),
+        (f'share/{PACKAGE}/urdf', sorted(glob('urdf/*.urdf'))),
+        (f'share/{PACKAGE}/launch', sorted(glob('launch/*.launch.py'))),
+        (f'share/{PACKAGE}/foxglove', sorted(glob('foxglove/*.json'))),
     ],
     python_requires='>=3.10',
-    install_requires=['setuptools', 'numpy', 'PyYAML', 'mcap>=1.1', 'matplotlib'],
+    install_requires=['setuptools', 'numpy', 'PyYAML', 'mcap>=1.1', 'matplotlib',
+                      # the live view (foxglove_view, cob-icm demo --foxglove)
+                      'foxglove-sdk'],
     extras_require={
         'ros': ROS_WHEELS,
         'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
                  # test/test_lint.py, configured in ruff.toml
                  'ruff>=0.6',
+                 'websockets',  # a real WebSocket client for the live-view test
                  # test/ros/test_colcon.py: colcon-build the package the way a Jazzy
                  # workspace does and find its executables through the ament index
                  'colcon-core', 'colcon-ros', 'colcon-python-setup-py', 'colcon-bash',
@@ -48,6 +54,7 @@ setup(
             f'teleop_keyboard = {PACKAGE}.ros.teleop_keyboard:main',
             f'teleop_joy = {PACKAGE}.ros.teleop_joy:main',
             f'scenario_player = {PACKAGE}.ros.scenario_player:main',
+            f'foxglove_view = {PACKAGE}.ros.live_view:main',
             f'cob-icm = {PACKAGE}.cli:main',
         ],
     },

@@ -60,6 +60,14 @@ def natural(text: str) -> int:
     return value
 
 
+def port(text: str) -> int:
+    """Parse a TCP port number (0-65535)."""
+    value = natural(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f'a port is at most 65535, got {text!r}')
+    return value
+
+
 def count(text: str) -> int:
     """Return an integer >= 1 (argparse type)."""
     try:

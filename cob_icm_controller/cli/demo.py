@@ -5,7 +5,7 @@ from __future__ import annotations
 import os
 import sys
 
-from .common import CliError, duration, format_metrics, natural, print_json
+from .common import CliError, duration, format_metrics, natural, port, print_json
 
 ORDER = 20
 
@@ -35,7 +35,7 @@ def cmd_demo(args) -> int:
     try:
         result = run_demo(args.scenario, duration=args.duration, seed=args.seed,
                           controller=args.controller, out=args.out, fast=args.fast,
-                          config=args.config, progress=True)
+                          config=args.config, progress=True, foxglove=args.foxglove)
     except DemoError as exc:
         raise CliError(str(exc)) from None
     out = sys.stderr if args.json else sys.stdout
@@ -89,4 +89,7 @@ def register(sub) -> None:
                    'goes to stderr)')
     p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
+    p.add_argument('--foxglove', nargs='?', const=8765, default=None, type=port,
+                   metavar='PORT', help='also serve the run live to the Foxglove app on '
+                   'ws://127.0.0.1:PORT (default 8765)')
     p.set_defaults(func=cmd_demo)

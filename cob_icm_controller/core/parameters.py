@@ -118,10 +118,16 @@ CONTROLLER = BASE + (
     Param('feedback_timeout', 0.5, 'joint_states older than this: diagnostics ERROR and '
           'the base is brought to rest', 's', 0.001, 60.0),
     Param('sources', ['cmd_vel/joy', 'cmd_vel/arm', 'cmd_vel/nav', 'cmd_vel'],
-          'geometry_msgs/Twist input topics', '', read_only=True,
-          constraint='unique topic names, as many as priorities'),
+          'velocity command input topics (geometry_msgs/Twist or TwistStamped)', '',
+          read_only=True, constraint='unique topic names, as many as priorities'),
     Param('priorities', [100, 50, 10, 0], 'priority of each source, higher wins', '',
           read_only=True, constraint='one integer per source'),
+    Param('source_types', ['auto', 'auto', 'auto', 'auto'], 'message type of each source: '
+          'auto follows its publishers (geometry_msgs/Twist or TwistStamped)', '',
+          read_only=True, constraint='auto | Twist | TwistStamped, one per source'),
+    Param('output', 'trajectory', 'set points as JointTrajectory on wheel_commands, or as '
+          'Float64MultiArray on steer_controller/commands and drive_controller/commands', '',
+          read_only=True, constraint='trajectory | forward'),
     Param('k_p', 6.0, 'attraction gain of the potential field (eq 19-20)', '', 0.0, 1e4,
           low_open=True),
     Param('eta', 8.0, 'repulsion strength (eq 16)', '', 0.0, 1e4),

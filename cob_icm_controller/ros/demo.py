@@ -166,6 +166,9 @@ class RecorderNode(Node):
         self.drive_joints = tuple(drive_joints)
         self.data = Recorded(len(self.steer_joints), len(self.drive_joints))
         self.command_topic = command_topic
+        #: writes /tf and /tf_static from the recorded odom and joint_states (bag.tf)
+        self.tf = None
+        self.derived = 0            # messages written that no node published (tf, URDF)
         qos = QoSProfile(depth=200, reliability=QOS.reliability, durability=QOS.durability,
                          history=QOS.history)
         self._subs = []
@@ -193,6 +196,10 @@ class RecorderNode(Node):
                 self.bag.write(name, data, log_ns,
                                source_ns if isinstance(source_ns, int) and source_ns > 0
                                else log_ns)
+            if self.tf is not None and name in self.tf.topics():
+                written = self.tf.written + self.tf.static_written
+                self.tf.record(name, deserialize_message(data, msg_type), log_ns)
+                self.derived += self.tf.written + self.tf.static_written - written
             if is_command and self.data.first_command_log_ns is None:
                 self.data.first_command_log_ns = log_ns
             if keep is not None:
@@ -212,6 +219,24 @@ class RecorderNode(Node):
     @staticmethod
     def _keep_vector(store: Spill, msg) -> None:
         store.append(convert.stamp_ns(msg.header.stamp), convert.vector3_array(msg))
+
+
+def record_scene(recorder: RecorderNode, bag, ctrl: IcmControllerNode) -> None:
+    """Write the robot description into the bag and have the recorder write /tf."""
+    from std_msgs.msg import String
+
+    from ..bag.tf import TfRecorder
+    from .odometry import STATIC_QOS
+    from .scene import DESCRIPTION_QOS
+    base = ctrl.settings.base
+    name = ctrl.scene_output.description_pub.topic_name
+    bag.add_topic(name, type_name(String), DESCRIPTION_QOS)
+    bag.write(name, String(data=ctrl.scene_output.description),
+              recorder.get_clock().now().nanoseconds)
+    recorder.derived += 1
+    recorder.tf = TfRecorder(bag, base, QOS, STATIC_QOS,
+                             odom_topic=ctrl.odometry_output.pub.topic_name,
+                             joint_topic='/joint_states')
 
 
 # ------------------------------------------------------------------------ metrics
@@ -490,7 +515,8 @@ def _progress_printer(label: str, total: float, enabled: bool,
 def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int | None = None,
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
              config: str | None = None, record: bool = True, plot: bool = True,
-             progress: bool = False, reaction_timeout: float = 30.0) -> DemoResult:
+             progress: bool = False, reaction_timeout: float = 30.0,
+             foxglove: int | None = None) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
 
     ``reaction_timeout`` (s, wall) is how long a lockstep stage may take before the run is
@@ -498,6 +524,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     heavily loaded machine (load 5 to 7 on 2 cores) ended with a stage not reached in time
     (cause not established; a resend by Fast DDS's reliable protocol, whose heartbeats are
     seconds apart, is a candidate).
+
+    ``foxglove`` (a port; 0: any free one) also serves the run live to the Foxglove app
+    (:mod:`.live_view`) while it runs.
 
     Raises DemoError (one line) for unusable arguments, parameters or output paths.
     """
@@ -516,7 +545,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     bag = None
     recorder = None
     resends: dict = {}
-    ctrl = player = fake = None
+    ctrl = player = fake = view = None
     try:
         try:
             fake = FakeBaseNode(context=context, external_stepping=fast,
@@ -533,6 +562,14 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                 'd_max': ctrl.settings.model.d_max,
                 'rate_hz': ctrl.settings.rate_hz})
             nodes.append(player)
+            view = None
+            if foxglove is not None:
+                from .live_view import LiveViewNode
+                view = LiveViewNode(context=context, overrides={
+                    'port': int(foxglove), 'use_sim_time': fast})
+                nodes.append(view)
+                print(f'serving the run to Foxglove on ws://127.0.0.1:{view.port}',
+                      file=sys.stderr, flush=True)
         except StartupError as exc:
             raise DemoError(str(exc)) from None
         name = run_name(scene.name, out)
@@ -541,8 +578,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         topics += [(p.topic_name, p.msg_type) for p in (
             ctrl.wheel_commands_pub, ctrl.icm_state_pub, ctrl.icm_target_pub,
             ctrl.cmd_vel_active_pub, ctrl.diagnostics_pub, ctrl.cycle_log.publisher,
-            fake.joint_states_pub,
-            fake.odom_pub, fake.slip_pub)]
+            fake.joint_states_pub, fake.odom_pub, fake.slip_pub, ctrl.odometry_output.pub,
+            ctrl.scene_output.pub)]
         if fake.clock_pub is not None:
             topics.append((fake.clock_pub.topic_name, fake.clock_pub.msg_type))
         base = ctrl.settings.base
@@ -550,6 +587,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                 steer_joints=base.steer_joints, drive_joints=base.drive_joints,
                                 bag=bag, context=context, overrides={'use_sim_time': fast})
         nodes.append(recorder)
+        if bag is not None:            # what a viewer needs: the URDF and the transforms
+            record_scene(recorder, bag, ctrl)
 
         main_ex = SingleThreadedExecutor(context=context)
         for node in (ctrl, fake):
@@ -564,6 +603,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         else:
             main_ex.add_node(player)
             main_ex.add_node(recorder)
+        if view is not None:
+            (record_ex if fast else main_ex).add_node(view)
         connected = (lambda: player.publisher.get_subscription_count() >= 2
                      and ctrl.wheel_commands_pub.get_subscription_count() >= 2
                      and fake.joint_states_pub.get_subscription_count() >= 2)
@@ -630,7 +671,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         metrics['clock_resends'] = sum(resends.values())
         recorded = dict(data.counts)
         published = dict(published)
-        messages = sum(recorded.values())
+        messages = sum(recorded.values()) + recorder.derived
         planned = int(round(scene.duration * ctrl.settings.rate_hz))
         metrics.update({
             'messages_published': sum(published.values()), 'messages_recorded': messages,
@@ -665,6 +706,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         for executor in executors:
             executor.shutdown(timeout_sec=0.1)
         for node in nodes:
+            close = getattr(node, 'close', None) if node is view else None
+            if close is not None:
+                close()                  # the live view's server
             node.destroy_node()
         rclpy.try_shutdown(context=context)
         if recorder is not None:
