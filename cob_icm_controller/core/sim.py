@@ -12,6 +12,7 @@ import numpy as np
 from .base import BaseConfig, BaseModel, WheelState
 from .controllers import ControllerConfig, make_controller
 from .controllers.common import limit_targets
+from .guard import OutputGuard
 from .metrics import compute_metrics
 from .plant import PlantConfig, WheelModulePlant
 from .scenarios import Scenario
@@ -54,8 +55,13 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
              plant_config: PlantConfig | None = None,
              rate_hz: float = 20.0,
              initial_state: WheelState | None = None,
-             progress: bool = False) -> SimResult:
-    """Run ``scenario`` in closed loop and return the log and the section-5 metrics."""
+             progress: bool = False, guard: bool = False) -> SimResult:
+    """Run ``scenario`` in closed loop and return the log and the section-5 metrics.
+
+    ``guard``: pass every command through the output guard (core.guard.OutputGuard), as
+    icm_controller does, measured state = the plant's; ``guard_corrected_cycles`` in the
+    metrics counts the cycles it changed.
+    """
     if not (np.isfinite(rate_hz) and 0.1 <= rate_hz <= 10000.0):
         raise ValueError(f'rate_hz must be within [0.1, 10000], got {rate_hz!r}')
     base = base or BaseConfig()
@@ -85,7 +91,9 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     initial_twist = model.forward(state.steer_angle, state.steer_rate, state.drive_rate)[0]
     # controllers with a list fast path (paper, direct) run without numpy in the loop: each
     # cycle's log row is packed into one byte buffer, turned into the log arrays at the end
-    fast = hasattr(ctrl, 'step_lists') and hasattr(plant, 'advance_values')
+    output_guard = OutputGuard(base, dt) if guard else None
+    fast = (hasattr(ctrl, 'step_lists') and hasattr(plant, 'advance_values')
+            and output_guard is None)
     step, command, advance = ctrl.step, plant.command, plant.advance
     if fast:
         step_lists, command_values, advance_values = (ctrl.step_lists, plant.command_values,
@@ -104,6 +112,8 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                            *p_drive_rate, *icm_values(), *debug_values())
         else:
             cmd = step(target[k], state)
+            if output_guard is not None:
+                cmd = output_guard.apply(cmd, state, dt if k else None)
             command(cmd)
             state = advance(dt)
             out['steer_angle_cmd'][k] = cmd.steer_angle
@@ -153,6 +163,8 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
                     'plant_clipped_steps': plant.clipped_steps,
                     # the sphere controller's own last-resort clips (0 for the others)
                     'controller_clipped_cycles': getattr(ctrl, 'clipped_cycles', 0),
+                    **({'guard_corrected_cycles': output_guard.corrected}
+                       if output_guard is not None else {}),
                     'controller': controller, 'scenario': scenario.name,
                     'seed': scenario.seed})
     return SimResult(log, metrics, scenario, model, controller_config)
