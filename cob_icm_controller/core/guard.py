@@ -151,7 +151,7 @@ def _accel(accel, rate, rate_changed, previous, group, limit, h, measured, lag):
     accel = np.asarray(accel, dtype=float)
     changed = False
     if rate_changed:
-        if previous is not None and h > 0.0:
+        if previous is not None and h >= 1e-6:
             base = getattr(previous, f'{group}_rate')
             accel = (rate - base) / h
         elif measured is not None:
