@@ -198,3 +198,24 @@ def check_loop_stability(controller: str, gains, dt: float) -> None:
     reason = loop_stability(gains.k_p, gains.k_nu, gains.virtual_mass, dt)
     if reason is not None:
         raise ConfigError(f'gains refused: {reason}')
+
+
+def continuity_break(elapsed: float, period: float) -> str | None:
+    """Return why the core's belief cannot be trusted after ``elapsed`` s, or None.
+
+    A command more than two periods after the last one (the process stalled, the clock
+    jumped forward) or before it (the clock went back): the wheels did what the core does
+    not know, so it is re-seeded from the measured state.
+    """
+    if elapsed < 0.0:
+        return f'the clock went back by {-elapsed:.3f} s since the last command'
+    if elapsed > 2.0 * period:
+        return (f'{elapsed:.3f} s since the last command (more than two periods of '
+                f'{period:g} s: a stall or a clock jump)')
+    return None
+
+
+def fresh_within(received_ns, now_ns: int, period: float) -> bool:
+    """Return whether every measurement (steady-clock ns) is at most two steps old."""
+    oldest = min(received_ns)
+    return oldest >= 0 and now_ns - oldest <= 2.0 * min(period, MAX_STEP) * 1e9

@@ -68,10 +68,12 @@ from ..bag.writer import serialize
 from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
 from ..core.config import base_config, controller_config
 from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
+from ..core.guard import OutputGuard, check_loop_stability, continuity_break, fresh_within
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
+from .watch import GraphClockWatch
 
 NODE_NAME = 'icm_controller'
 
@@ -80,7 +82,8 @@ DIAGNOSTIC_KEYS = (
     'controller', 'rate_hz', 'active_source', 'target_rho', 'target_phi', 'target_theta',
     'icm_rho', 'icm_phi', 'icm_theta', 'max_steer_rate_cmd', 'feedback_age',
     'rejected_twists', 'limited_twists', 'rejected_joint_states', 'stale_joints',
-    'feedback_losses', 'cycles', 'early_cycles')
+    'feedback_losses', 'cycles', 'early_cycles', 'guard_corrected_cycles', 'guard_last',
+    'restarts', 'held_cycles', 'problems')
 
 
 # ------------------------------------------------------------------------ settings
@@ -117,6 +120,7 @@ def build_settings(values: dict) -> ControllerSettings:
         make_controller(name, model, ctrl_cfg, 1.0 / rate)
     except ValueError as exc:
         raise ConfigError(f'parameter controller: {exc}') from None
+    check_loop_stability(name, ctrl_cfg.gains, 1.0 / rate)
     sources = tuple(str(s) for s in values['sources'])
     priorities = tuple(int(p) for p in values['priorities'])
     if not sources:
@@ -204,6 +208,8 @@ class JointFeedback:
         self._position = [math.nan] * len(self.names)
         self._velocity = [0.0] * len(self.names)
         self._received_ns = [-1] * len(self.names)
+        #: when each joint was last measured on the steady clock (ns; -1: never)
+        self.wall_ns = [-1] * len(self.names)
         self._complete = not self.names
         self._pairs: dict[tuple[str, ...], tuple[tuple[int, int], ...]] = {}
 
@@ -241,11 +247,13 @@ class JointFeedback:
                 self._pairs[names] = pairs
         if not pairs:
             return False
-        pos, vel, rec = self._position, self._velocity, self._received_ns
+        pos, vel, rec, wall = self._position, self._velocity, self._received_ns, self.wall_ns
+        wall_ns = time.monotonic_ns()
         for i, k in pairs:
             pos[i] = position[k]
             vel[i] = velocity[k]
             rec[i] = now_ns
+            wall[i] = wall_ns
         if not self._complete:
             self._complete = min(rec) >= 0
         return True
@@ -372,6 +380,10 @@ class IcmControllerNode(Node):
         self.last_cycle_ns: int | None = None
         self.last_command_stamp_ns: int | None = None
         self.last_command: WheelCommand | None = None
+        self.output_guard = OutputGuard(s.base, 1.0 / s.rate_hz)
+        self.restarts = 0                 # re-seeds from the measured state (stall, clock)
+        self.held_cycles = 0              # cycles waiting for fresh joint_states to re-seed
+        self._reseed_after_ns: int | None = None    # steady clock: re-seed from newer ones
 
         self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
         self._source_subs = [
@@ -390,6 +402,8 @@ class IcmControllerNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
+        self.watch = GraphClockWatch(self, ('wheel_commands',),
+                                     on_change=self._on_watch_change)
         self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
         self.get_logger().info(
             f'{s.controller} controller at {s.rate_hz:g} Hz; sources '
@@ -399,6 +413,20 @@ class IcmControllerNode(Node):
     def _on_clock_change(self, jump) -> None:
         """Note whether simulated time now drives the node clock (use_sim_time changed)."""
         self._sim_time = self._node_clock.ros_time_is_active
+        self.get_logger().warning(
+            'the node clock is now ' + ('simulated time (/clock)' if self._sim_time
+                                        else 'the system clock')
+            + ': restarting from the measured wheel states at the next cycle')
+        self._break_continuity()
+
+    def _break_continuity(self) -> None:
+        """Re-seed the core from joint_states received from now on (hold until then)."""
+        if self.started and self._reseed_after_ns is None:
+            self._reseed_after_ns = time.monotonic_ns()
+
+    def _on_watch_change(self) -> None:
+        """Publish the diagnostics at once when a graph or clock problem appears or goes."""
+        self._publish_diagnostics(self._now_ns(), None)
 
     def _now_ns(self) -> int:
         """Return the node clock's time (ns): the same as ``get_clock().now().nanoseconds``."""
@@ -458,6 +486,9 @@ class IcmControllerNode(Node):
             self.get_logger().info('started from the measured wheel states')
         s = self.settings
         self._watch_feedback(now_ns)
+        if not self._continuous(now_ns):
+            self._publish_diagnostics(now_ns, None)
+            return
         source = select_source(self.sources, now_ns, int(s.command_timeout * 1e9))
         if source is not self.active:
             self.get_logger().info(f'active source: {source.topic if source else "none"}')
@@ -468,7 +499,7 @@ class IcmControllerNode(Node):
             icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
             target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
         self.target = target
-        cmd = self.controller.step(target, self.feedback.state())
+        cmd = self._guarded(self.controller.step(target, self.feedback.state()), now_ns)
         limited = self.controller.limited_target(target)
         if source is not None and source.unchecked:
             source.unchecked = False
@@ -500,6 +531,42 @@ class IcmControllerNode(Node):
             twist.angular.z = float(active_twist[2])
             self.cmd_vel_active_pub.publish(msg)
         self._publish_diagnostics(now_ns, cmd)
+
+    def _continuous(self, now_ns: int) -> bool:
+        """Return whether the core may go on from its belief; re-seed it when not.
+
+        After a stall, a clock jump or a clock change the wheels did something the core
+        does not know (the base's watchdog braked them): the core restarts from the first
+        joint_states received after the break; cycles before those arrive publish nothing.
+        """
+        last = self.last_command_stamp_ns
+        if last is not None and self._reseed_after_ns is None:
+            reason = continuity_break((now_ns - last) * 1e-9, 1.0 / self.settings.rate_hz)
+            if reason is not None:
+                self.get_logger().warning(f'{reason}: restarting from the measured wheel '
+                                          f'states')
+                self._break_continuity()
+        after = self._reseed_after_ns
+        if after is None:
+            return True
+        if min(self.feedback.wall_ns) <= after:
+            self.held_cycles += 1
+            return False
+        self._reseed_after_ns = None
+        self.restarts += 1
+        self.controller.reset(self.feedback.state())
+        self.output_guard.forget()
+        self.target = np.array([0.0, self.controller.phi, self.controller.theta])
+        self.last_command_stamp_ns = None
+        return True
+
+    def _guarded(self, cmd: WheelCommand, now_ns: int) -> WheelCommand:
+        """Return the command held within the limits from the measured state (OutputGuard)."""
+        last = self.last_command_stamp_ns
+        elapsed = None if last is None else (now_ns - last) * 1e-9
+        fresh = fresh_within(self.feedback.wall_ns, time.monotonic_ns(),
+                             self.output_guard.period)
+        return self.output_guard.apply(cmd, self.feedback.state() if fresh else None, elapsed)
 
     def _watch_feedback(self, now_ns: int) -> None:
         """Note a loss of joint_states (command rest) and a return (restart from them)."""
@@ -539,7 +606,7 @@ class IcmControllerNode(Node):
         self._cmd_vel_active_msg.header.frame_id = 'base_link'
         self._diagnostic_values = [KeyValue(key=key) for key in DIAGNOSTIC_KEYS]
         self._diagnostic_status = DiagnosticStatus(
-            name=f'{self.get_name()}: ICM control', hardware_id='cob_icm_controller',
+            name=f'{self.get_fully_qualified_name()}: ICM control', hardware_id='cob_icm_controller',
             values=self._diagnostic_values)
         self._diagnostic_array = DiagnosticArray(status=[self._diagnostic_status])
 
@@ -587,6 +654,12 @@ class IcmControllerNode(Node):
                 level = DiagnosticStatus.ERROR
                 message = (f'joint_states stale: {age:.3g} s old (feedback_timeout '
                            f'{s.feedback_timeout:g} s); commanding rest')
+            elif self._reseed_after_ns is not None:
+                level = DiagnosticStatus.WARN
+                message = 'waiting for fresh joint_states to restart from (stall or clock jump)'
+        if self.watch.problems:
+            level = DiagnosticStatus.ERROR
+            message = '; '.join(self.watch.problems)
         icm = self.controller.icm
         target = self.target
         values = (                                      # in the order of DIAGNOSTIC_KEYS
@@ -604,6 +677,11 @@ class IcmControllerNode(Node):
             str(self.feedback_losses),
             str(self.cycles),
             str(self.early_cycles),
+            str(self.output_guard.corrected),
+            self.output_guard.last_correction,
+            str(self.restarts),
+            str(self.held_cycles),
+            '; '.join(self.watch.problems),
         )
         for item, value in zip(self._diagnostic_values, values):
             item.value = value
@@ -622,6 +700,9 @@ class IcmControllerNode(Node):
         controller = settings.make_controller()
         transfer_state(self.controller, controller)
         self.controller = controller
+        guard = OutputGuard(settings.base, 1.0 / settings.rate_hz)
+        guard.previous, guard.corrected = self.output_guard.previous, self.output_guard.corrected
+        self.output_guard = guard
         self._build_messages()
         if settings.rate_hz != old.rate_hz:
             self.destroy_timer(self.timer)
@@ -668,8 +749,8 @@ class IcmControllerNode(Node):
         stamp = self.get_clock().now().nanoseconds
         deadline = time.monotonic() + ramp_limit
         while time.monotonic() < deadline and not self._commanded_rest():
-            cmd = self.controller.step(target, self.feedback.state())
             stamp += int(round(period * 1e9))
+            cmd = self._guarded(self.controller.step(target, self.feedback.state()), stamp)
             self._publish_command(cmd, stamp)
             time.sleep(period)
         if self.publish_rest():

@@ -319,7 +319,7 @@ def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
             assert len(set(stamps)) == len(stamps), topic
             assert set(stamps) == {t for t in commands if stamps[0] <= t <= stamps[-1]}, topic
         assert got['cmd_vel_active'][-1].header.frame_id == 'base_link'
-        assert got['diagnostics'][-1].status[0].name == 'icm_controller: ICM control'
+        assert got['diagnostics'][-1].status[0].name == '/icm_controller: ICM control'
     finally:
         executor.shutdown(timeout_sec=0.1)
         for node in nodes:
