@@ -5,3 +5,31 @@ One module per executable (``controller_node``, ``fake_base_node``, ``teleop_key
 ``teleop_joy``, ``scenario_player``), each with one ``Node`` subclass and ``main(args=None)``;
 ``demo`` runs the controller, the fake base and the scenario player in one process.
 """
+
+import os as _os
+import signal as _signal
+import sys as _sys
+
+#: the executables: when one of them runs, Ctrl-C and SIGTERM are noted from the first
+#: import on (rclpy and the messages take a moment to import; Python's default SIGINT
+#: handler would end the process there with a KeyboardInterrupt traceback)
+EXECUTABLES = ('icm_controller', 'fake_base', 'teleop_keyboard', 'teleop_joy',
+               'scenario_player')
+
+
+class EarlyStop:
+    """A signal handler that only notes the request (run_main looks at it)."""
+
+    requested = False
+
+    def __call__(self, signum, frame) -> None:
+        EarlyStop.requested = True
+
+
+EARLY_STOP = EarlyStop()
+if _os.path.basename(_sys.argv[0] if _sys.argv else '') in EXECUTABLES:
+    try:
+        for _sig in (_signal.SIGINT, _signal.SIGTERM):
+            _signal.signal(_sig, EARLY_STOP)
+    except ValueError:          # not the main thread: the caller handles signals
+        pass

@@ -22,6 +22,8 @@ from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from . import EarlyStop
+
 #: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE,
@@ -224,10 +226,15 @@ class _Stop:
     """
 
     def __init__(self) -> None:
-        self.requested = False
+        self._requested = False
+
+    @property
+    def requested(self) -> bool:
+        """Return whether a stop was asked for (also before run_main, see ros/__init__)."""
+        return self._requested or EarlyStop.requested
 
     def __call__(self, signum, frame) -> None:
-        self.requested = True
+        self._requested = True
 
 
 def run_main(prog: str, args: Sequence[str] | None,
@@ -304,18 +311,23 @@ def run_main(prog: str, args: Sequence[str] | None,
     except KeyboardInterrupt:
         status = 0
     finally:
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        for node in reversed(nodes):
-            close = getattr(node, 'close', None)
-            try:
-                if close is not None and context.ok():
-                    close()
-            except Exception as exc:      # noqa: BLE001 - report, keep shutting down
-                print(f'{prog}: warning: {one_line(exc)}', file=sys.stderr)
-        if executor is not None:
-            executor.shutdown(timeout_sec=0.1)
-        for node in nodes:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        # the stop flag stays the handler until everything is shut down: a further Ctrl-C
+        # or SIGTERM during close() (the ramp to rest) is noted, never a KeyboardInterrupt
+        # in the middle of it; then the handlers of before come back
+        try:
+            for node in reversed(nodes):
+                close = getattr(node, 'close', None)
+                try:
+                    if close is not None and context.ok():
+                        close()
+                except Exception as exc:      # noqa: BLE001 - report, keep shutting down
+                    print(f'{prog}: warning: {one_line(exc)}', file=sys.stderr)
+            if executor is not None:
+                executor.shutdown(timeout_sec=0.1)
+            for node in nodes:
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
+        finally:
+            for sig, handler in previous.items():
+                signal.signal(sig, handler)
     return status
