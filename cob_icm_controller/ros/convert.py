@@ -174,7 +174,8 @@ def joint_arrays(msg: JointState) -> tuple[tuple[str, ...], np.ndarray, np.ndarr
     Raises MessageError when the position or velocity field does not match the names or
     holds a non-finite value (:func:`joint_values`).
     """
-    names, positions, velocities = joint_values(tuple(msg.name), msg.position, msg.velocity)
+    names, positions, velocities = joint_values(_unique(tuple(msg.name)), msg.position,
+                                                msg.velocity)
     return names, np.asarray(positions, dtype=float), np.asarray(velocities, dtype=float)
 
 
@@ -227,6 +228,22 @@ def _cdr_doubles(raw: bytes, off: int) -> tuple[tuple[float, ...], int]:
     return fmt.unpack_from(raw, off), off + 8 * count
 
 
+#: bytes: a serialized JointState longer than this is refused unread (a few hundred joints
+#: with long names fit; 100 000 would cost the control loop its rate)
+MAX_JOINT_STATE_BYTES = 65536
+
+
+def _unique(names: tuple[str, ...]) -> tuple[str, ...]:
+    """Return the names; MessageError naming the first one that appears twice."""
+    if len(set(names)) != len(names):
+        seen = set()
+        for name in names:
+            if name in seen:
+                raise MessageError(f'joint_states: joint {name!r} appears twice')
+            seen.add(name)
+    return names
+
+
 class JointStateReader:
     """Read serialized JointStates (a raw subscription's bytes) as :func:`joint_arrays` does.
 
@@ -249,6 +266,9 @@ class JointStateReader:
     def __call__(self, raw: bytes) -> tuple[tuple[str, ...], Sequence[float], Sequence[float]]:
         """Return (names, positions, velocities) of one serialized JointState."""
         what = 'joint_states'
+        if len(raw) > MAX_JOINT_STATE_BYTES:
+            raise MessageError(f'{what}: a message of {len(raw)} bytes (more than '
+                               f'{MAX_JOINT_STATE_BYTES}), not read')
         try:
             names, position, velocity = self._read_cdr(raw)
         except _Undecided:
@@ -258,7 +278,7 @@ class JointStateReader:
                 text = ' '.join(str(exc).split()) or type(exc).__name__
                 raise MessageError(f'{what}: undecodable message ({len(raw)} bytes: '
                                    f'{text})') from None
-            names, position, velocity = tuple(msg.name), msg.position, msg.velocity
+            names, position, velocity = _unique(tuple(msg.name)), msg.position, msg.velocity
         return joint_values(names, position, velocity)
 
     def _read_cdr(self, raw: bytes) -> tuple[tuple[str, ...], tuple[float, ...],
@@ -296,7 +316,7 @@ class JointStateReader:
                         raise _Undecided       # no terminating NUL, or an embedded one
                     read.append(raw[first:end].decode())
                     off = end + 1
-                names = tuple(read)
+                names = _unique(tuple(read))
                 if known is not None or len(self._names) < 16:
                     self._names[start] = (raw[start:off], names)
             off += -off % 4
