@@ -57,7 +57,7 @@ from typing import Sequence
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 import numpy as np
-from rclpy.clock import JumpThreshold
+from rclpy.clock import ClockChange, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.validate_topic_name import validate_topic_name
@@ -361,7 +361,8 @@ class IcmControllerNode(Node):
         self._node_clock = self.get_clock()
         self._sim_time = self._node_clock.ros_time_is_active
         self._clock_jumps = self._node_clock.create_jump_callback(
-            JumpThreshold(min_forward=None, min_backward=None, on_clock_change=True),
+            JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
+                          on_clock_change=True),
             post_callback=self._on_clock_change)
         self.controller = s.make_controller()
         self.feedback = JointFeedback(s.base.steer_joints, s.base.drive_joints)
@@ -383,6 +384,7 @@ class IcmControllerNode(Node):
         self.output_guard = OutputGuard(s.base, 1.0 / s.rate_hz)
         self.restarts = 0                 # re-seeds from the measured state (stall, clock)
         self.held_cycles = 0              # cycles waiting for fresh joint_states to re-seed
+        self._cycle_wall = -math.inf      # steady clock of the last cycle (s)
         self._reseed_after_ns: int | None = None    # steady clock: re-seed from newer ones
 
         self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
@@ -411,7 +413,12 @@ class IcmControllerNode(Node):
 
     # ----------------------------------------------------------------- callbacks
     def _on_clock_change(self, jump) -> None:
-        """Note whether simulated time now drives the node clock (use_sim_time changed)."""
+        """Note a clock change (use_sim_time set or unset) or the clock going back."""
+        if jump.clock_change not in (ClockChange.ROS_TIME_ACTIVATED,
+                                     ClockChange.ROS_TIME_DEACTIVATED):
+            self.watch.note_back(-jump.delta.nanoseconds * 1e-9)
+            self._break_continuity()
+            return
         self._sim_time = self._node_clock.ros_time_is_active
         self.get_logger().warning(
             'the node clock is now ' + ('simulated time (/clock)' if self._sim_time
@@ -424,9 +431,11 @@ class IcmControllerNode(Node):
         if self.started and self._reseed_after_ns is None:
             self._reseed_after_ns = time.monotonic_ns()
 
-    def _on_watch_change(self) -> None:
-        """Publish the diagnostics at once when a graph or clock problem appears or goes."""
-        self._publish_diagnostics(self._now_ns(), None)
+    def _on_watch_change(self, changed: bool) -> None:
+        """Publish the diagnostics when a graph or clock problem appears or goes, and while
+        one lasts with no cycle running (no /clock) to publish them."""
+        if changed or time.monotonic() - self._cycle_wall > 0.5:
+            self._publish_diagnostics(self._now_ns(), None)
 
     def _now_ns(self) -> int:
         """Return the node clock's time (ns): the same as ``get_clock().now().nanoseconds``."""
@@ -475,6 +484,7 @@ class IcmControllerNode(Node):
             self.early_cycles += 1
             return
         self.last_cycle_ns = now_ns
+        self._cycle_wall = time.monotonic()
         self.cycles += 1
         if not self.started:
             if not self.feedback.complete:

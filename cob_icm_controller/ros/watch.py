@@ -9,7 +9,8 @@ the node puts in its diagnostics:
 * more than one publisher on ``/clock`` while the node runs on simulated time;
 * no ``/clock`` advancing for ``clock_timeout`` s of wall time on simulated time (the
   controller's cycle timer, on that clock, then never fires);
-* the node clock going back (a restarted simulation, a foreign ``/clock``).
+* the node clock going back (a restarted simulation, a foreign ``/clock``), noted by the
+  node's clock-jump callback (:meth:`note_back`).
 """
 
 from __future__ import annotations
@@ -26,8 +27,13 @@ class GraphClockWatch:
 
     def __init__(self, node: Node, own_topics: tuple[str, ...], *, period: float = 0.25,
                  clock_timeout: float = 1.0,
-                 on_change: Callable[[], None] | None = None) -> None:
-        """Start the steady-clock timer; ``on_change()`` is called when the problems change."""
+                 on_change: Callable[[bool], None] | None = None) -> None:
+        """Start the steady-clock timer.
+
+        ``on_change(changed)`` is called at each look while there are problems and when they
+        change (``changed`` True then), so that a node whose cycle stands still can still
+        publish them.
+        """
         self.node = node
         self.own_topics = own_topics
         self.clock_timeout = clock_timeout
@@ -36,11 +42,29 @@ class GraphClockWatch:
         self.clock_jumps_back = 0
         self._last_clock_ns: int | None = None
         self._clock_moved_wall = time.monotonic()
+        self._back_until = -1.0
+        self._last_back = 0.0
+        self._back_logged = -1.0
         self.timer = node.create_timer(period, self.check,
                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def _topic(self, name: str) -> str:
         return self.node.resolve_topic_name(name)
+
+    def note_back(self, seconds: float) -> None:
+        """Note the node clock going back by ``seconds`` (a clock jump callback's)."""
+        self.clock_jumps_back += 1
+        self._last_back = seconds
+        wall = time.monotonic()
+        self._back_until = wall + 2.0                 # in the diagnostics for two seconds
+        if wall - self._back_logged >= 1.0:
+            self._back_logged = wall
+            node = self.node
+            clocks = node.count_publishers('/clock')
+            node.get_logger().error(
+                f'the node clock went back by {seconds:.3f} s ({self.clock_jumps_back} '
+                f'time(s) so far; {clocks} publisher(s) on /clock): restarting from the '
+                f'measured wheel states')
 
     def check(self) -> None:
         """Look once; log what appeared or went away."""
@@ -55,15 +79,11 @@ class GraphClockWatch:
         now = node.get_clock().now().nanoseconds
         wall = time.monotonic()
         if self._last_clock_ns is None or now != self._last_clock_ns:
-            if self._last_clock_ns is not None and now < self._last_clock_ns:
-                self.clock_jumps_back += 1
-                node.get_logger().error(
-                    f'the node clock went back by {(self._last_clock_ns - now) * 1e-9:.3f} s '
-                    f'({self.clock_jumps_back} times so far)'
-                    + (f'; /clock has {node.count_publishers("/clock")} publisher(s)'
-                       if sim_time else ''))
             self._last_clock_ns = now
             self._clock_moved_wall = wall
+        if wall < self._back_until:
+            problems.append(f'the node clock went back {self.clock_jumps_back} time(s), '
+                            f'the last by {self._last_back:.3f} s')
         if sim_time:
             clocks = node.count_publishers('/clock')
             if clocks > 1:
@@ -83,6 +103,8 @@ class GraphClockWatch:
                     node.get_logger().info(f'cleared: {q}')
             self.problems = problems
             if self.on_change is not None:
-                self.on_change()
+                self.on_change(True)
         else:
             self.problems = problems
+            if problems and self.on_change is not None:
+                self.on_change(False)

@@ -1,0 +1,243 @@
+"""Between processes: a frozen controller, a second controller, signals, a foreign or
+missing /clock, a flood of huge JointStates.  icm_controller and fake_base run from their
+console scripts; this test's process drives, watches and misbehaves.  Own ROS_DOMAIN_ID,
+discovery on localhost only."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+import numpy as np
+import pytest
+from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from cob_icm_controller.core.base import BaseConfig
+from cob_icm_controller.core.guard import DEFAULT_LAG
+from cob_icm_controller.ros import convert
+from ros_testlib import CONFIG, Tap, wait_for
+from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixtures
+
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions
+
+pytestmark = pytest.mark.multiprocess
+BASE = BaseConfig()
+ERROR = DiagnosticStatus.ERROR
+PARAMS = ('--ros-args', '--params-file', str(CONFIG))
+
+
+@pytest.fixture
+def watch(domain):  # noqa: F811 - the fixture imported above
+    """Yield (executor, tap) watching commands, joint states and diagnostics (wall clock)."""
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=ctx)
+    tap = Tap(ctx, {'wheel_commands': JointTrajectory, 'joint_states': JointState,
+                    'diagnostics': DiagnosticArray}, use_sim_time=False)
+    executor.add_node(tap)
+    try:
+        yield executor, tap
+    finally:
+        executor.shutdown(timeout_sec=0.1)
+        tap.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+
+
+def spin_for(executor, seconds: float) -> None:
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=0.01)
+
+
+def drive_rates(msg: JointTrajectory) -> np.ndarray:
+    return np.array(msg.points[0].velocities[4:])
+
+
+def statuses(tap, name: str):
+    """Return (wall ns, level, message, values) of every status called ``name``."""
+    out = []
+    for t, msg in zip(tap.log_ns['diagnostics'], tap.got['diagnostics']):
+        for status in msg.status:
+            if status.name == name:
+                out.append((t, status.level, status.message,
+                            {kv.key: kv.value for kv in status.values}))
+    return out
+
+
+def moving(executor, tap, speed: float = 5.0) -> None:
+    wait_for(executor, lambda: tap.got['wheel_commands']
+             and np.max(np.abs(drive_rates(tap.got['wheel_commands'][-1]))) > speed,
+             timeout=30.0, what=f'drive rates above {speed} rad/s')
+
+
+def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch, processes):
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.0))
+    moving(executor, tap)
+    spin_for(executor, 0.5)
+    os.kill(controller.pid, signal.SIGSTOP)
+    spin_for(executor, 1.5)                      # the base's watchdog brakes the wheels
+    n = len(tap.got['wheel_commands'])
+    braked = np.array(tap.got['joint_states'][-1].velocity[4:])
+    os.kill(controller.pid, signal.SIGCONT)
+    wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 20, timeout=10.0,
+             what='20 commands after the resume')
+    assert np.max(np.abs(braked)) < 1e-6        # at rest when the controller came back
+    # every command after the resume: within the drive acceleration of the wheel states
+    # this process had last seen (the controller's are at most a transport later)
+    reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
+    js_t = np.array(tap.log_ns['joint_states'])
+    worst = 0.0
+    for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
+        k = np.searchsorted(js_t, t) - 1
+        measured = np.array(tap.got['joint_states'][k].velocity[4:])
+        worst = max(worst, float(np.max(np.abs(drive_rates(msg) - measured))))
+    first = drive_rates(tap.got['wheel_commands'][n])
+    print(f'first command after the resume {np.max(np.abs(first)):.3f} rad/s; largest step '
+          f'from the measured drive rates {worst:.3f} rad/s')
+    assert np.max(np.abs(first)) <= reach
+    assert worst <= reach
+    wait_for(executor, lambda: any(int(v['restarts']) >= 1 for *_, v in
+                                   statuses(tap, '/icm_controller: ICM control')),
+             timeout=5.0, what='a restart counted in the diagnostics')
+    assert 'Traceback' not in output(controller)
+
+
+def test_a_second_controller_is_an_error_within_a_second(watch, processes):
+    executor, tap = watch
+    processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    wait_for(executor, lambda: statuses(tap, '/icm_controller: ICM control'), timeout=30.0,
+             what="the first controller's diagnostics")
+    second = processes('icm_controller', *PARAMS, '-r', '__node:=icm_controller_b')
+    wait_for(executor, lambda: tap.count_publishers('wheel_commands') == 2, timeout=30.0,
+             what='two publishers on wheel_commands')
+    t0 = time.monotonic_ns()
+    wait_for(executor, lambda: any(
+        level == ERROR and 'another controller' in message for t, level, message, _ in
+        statuses(tap, '/icm_controller: ICM control') if t >= t0 - 1e9), timeout=5.0,
+        what='the first controller at ERROR')
+    delay = (time.monotonic_ns() - t0) * 1e-9
+    print(f'ERROR {delay:.3f} s after the second publisher was on the graph')
+    assert delay < 1.0
+    wait_for(executor, lambda: any(level == ERROR for _, level, _, _ in
+                                   statuses(tap, '/icm_controller_b: ICM control')),
+             timeout=5.0, what='the second controller at ERROR too')
+    assert 'another controller drives this base' in output(second)
+
+
+def test_signals_during_the_ramp_still_end_in_rest(watch, processes):
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    drive = tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.0))
+    moving(executor, tap)
+    tap.destroy_timer(drive)
+    n = len(tap.got['wheel_commands'])
+    controller.send_signal(signal.SIGINT)
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
+        spin_for(executor, 0.08)
+        controller.send_signal(sig)
+    wait_for(executor, lambda: controller.poll() is not None, timeout=10.0,
+             what='the controller to exit')
+    spin_for(executor, 0.2)
+    text = output(controller)
+    assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, text
+    assert controller.returncode == 0, text
+    ramp = tap.got['wheel_commands'][n:]
+    assert len(ramp) > 3                                   # the ramp ran through
+    assert list(ramp[-1].points[0].velocities) == [0.0] * 8
+
+
+@pytest.mark.parametrize('after', [0.1, 0.3, 0.6])
+def test_a_signal_during_start_up_ends_the_node_without_a_traceback(domain, processes,
+                                                                    after):
+    for exe in ('icm_controller', 'fake_base'):
+        proc = processes(exe, *PARAMS)
+        time.sleep(after)          # the moment of the signal is the test's parameter
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=20.0)
+        text = output(proc)
+        assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, text
+        assert proc.returncode == 0, text
+
+
+def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, processes):
+    executor, tap = watch
+    sim = ('-p', 'use_sim_time:=true')
+    controller = processes('icm_controller', *PARAMS, *sim)
+    # no /clock at all: the cycle timer never fires, the watch still speaks
+    wait_for(executor, lambda: 'controller at' in output(controller), timeout=20.0,
+             what='the controller up')
+    t0 = time.monotonic()
+    wait_for(executor, lambda: 'has not advanced' in output(controller), timeout=5.0,
+             what='the missing /clock said')
+    print(f'missing /clock said {time.monotonic() - t0:.3f} s after the node was up')
+    assert time.monotonic() - t0 < 2.0
+    wait_for(executor, lambda: any(level == ERROR and 'not advanced' in message for
+                                   _, level, message, _ in
+                                   statuses(tap, '/icm_controller: ICM control')),
+             timeout=2.0, what='diagnostics about the missing /clock')
+    processes('fake_base', *PARAMS, '-p', 'publish_clock:=true')
+    wait_for(executor, lambda: 'cleared' in output(controller), timeout=10.0,
+             what='the /clock problem cleared')
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.3))
+    moving(executor, tap)
+    n = len(tap.got['wheel_commands'])
+    foreign = tap.create_publisher(Clock, '/clock', 10)
+    t1 = time.monotonic()
+    timer = tap.create_timer(0.1, lambda: foreign.publish(Clock()))
+    wait_for(executor, lambda: 'publishers on /clock' in output(controller)
+             and 'clock went back' in output(controller), timeout=3.0,
+             what='the foreign /clock said')
+    print(f'foreign /clock said after {time.monotonic() - t1:.3f} s')
+    assert time.monotonic() - t1 < 2.0
+    spin_for(executor, 2.0)
+    tap.destroy_timer(timer)
+    spin_for(executor, 0.5)
+    # throughout: every command within the drive acceleration of the measured wheel states
+    reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
+    js_t = np.array(tap.log_ns['joint_states'])
+    worst = max(float(np.max(np.abs(drive_rates(msg) - np.array(
+        tap.got['joint_states'][np.searchsorted(js_t, t) - 1].velocity[4:]))))
+        for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]))
+    print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
+          f'step from the measured drive rates {worst:.3f} rad/s')
+    assert worst <= reach
+    assert 'Traceback' not in output(controller)
+
+
+def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes):
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    wait_for(executor, lambda: len(tap.got['wheel_commands']) > 10, timeout=30.0,
+             what='the controller running')
+    big = JointState(name=[f'joint_{i}' for i in range(100_000)],
+                     position=[0.0] * 100_000)
+    raw = serialize_message(big)
+    pub = tap.create_publisher(JointState, 'joint_states', 10)
+    flood = tap.create_timer(0.1, lambda: pub.publish(raw))
+    spin_for(executor, 1.0)
+    t0, n0 = time.monotonic(), len(tap.got['wheel_commands'])
+    spin_for(executor, 4.0)
+    rate = (len(tap.got['wheel_commands']) - n0) / (time.monotonic() - t0)
+    stamps = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands'][n0:]]
+    gap = max(np.diff(stamps)) * 1e-9
+    tap.destroy_timer(flood)
+    print(f'{rate:.2f} commands/s under 100 000-name JointStates at 10 Hz, largest gap '
+          f'{gap:.3f} s ({len(raw)} bytes each)')
+    assert 18.0 <= rate <= 22.0
+    assert gap < 0.1
+    assert 'not read' in output(controller)
