@@ -5,7 +5,8 @@ Topics (relative names; QoS reliable, volatile, depth 10):
 * subscribes geometry_msgs/Twist on each of ``sources`` (default ``cmd_vel/joy`` 100,
   ``cmd_vel/arm`` 50, ``cmd_vel/nav`` 10, ``cmd_vel`` 0) and sensor_msgs/JointState on
   ``joint_states``;
-* publishes trajectory_msgs/JointTrajectory on ``wheel_commands``, geometry_msgs/
+* publishes trajectory_msgs/JointTrajectory on ``wheel_commands`` (header frame_id: the
+  controller's name, host and pid, which fake_base follows), geometry_msgs/
   Vector3Stamped on ``icm_state`` and ``icm_target`` (x = rho, y = phi, z = theta),
   geometry_msgs/TwistStamped on ``cmd_vel_active`` and diagnostic_msgs/DiagnosticArray on
   ``diagnostics``, all five once per cycle with the same stamp.
@@ -73,7 +74,7 @@ from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
-from .watch import GraphClockWatch
+from .watch import GraphClockWatch, source_id
 
 NODE_NAME = 'icm_controller'
 
@@ -402,6 +403,7 @@ class IcmControllerNode(Node):
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
         self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
+        self._source_id = source_id(self)
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
         self.watch = GraphClockWatch(self, ('wheel_commands',),
@@ -605,6 +607,7 @@ class IcmControllerNode(Node):
         """
         base = self.settings.base
         traj = JointTrajectory()
+        traj.header.frame_id = self._source_id     # names this controller to the base
         traj.joint_names = list(base.steer_joints) + list(base.drive_joints)
         point = JointTrajectoryPoint()
         traj.points = [point]

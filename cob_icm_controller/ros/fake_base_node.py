@@ -3,7 +3,11 @@
 Topics (relative names; QoS reliable, volatile, depth 10):
 
 * subscribes trajectory_msgs/JointTrajectory on ``wheel_commands`` (mapped by joint name;
-  wrong names or lengths are refused with a logged reason);
+  wrong names or lengths are refused with a logged reason).  One command source is
+  followed, named by the header frame_id (icm_controller writes its name, host and pid
+  there): the first heard, until it has been silent for ``command_timeout``; commands of
+  any other are refused, counted (``second_source_refused``) and named in the diagnostics
+  at ERROR;
 * publishes sensor_msgs/JointState on ``joint_states`` (eight joints, position and
   velocity), nav_msgs/Odometry on ``odom`` (``odom_frame`` -> ``base_frame``, pose
   integrated from the forward-kinematics twist) and std_msgs/Float64 on ``wheel_slip``, once
@@ -62,6 +66,7 @@ from ..core.plant import WheelModulePlant
 from . import convert
 from .params import FAKE_BASE, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
+from .watch import SourceLock
 
 NODE_NAME = 'fake_base'
 MAX_REALTIME_STEP = 0.1     # s: a stalled wall-clock tick is not integrated beyond this
@@ -155,9 +160,11 @@ class FakeBaseNode(Node):
         self._last_tick_ns: int | None = None
         self._rng = np.random.default_rng(s.drop_seed)
         self._late = self._late_buffer(s, ())           # (ns, state) for extra_delay
-        self._reported = (0, 0, 0)                      # refused, dropped counts last report
+        self._reported = (0, 0, 0, 0)          # refused, dropped, second-source counts
         self._next_report_ns: int | None = None
 
+        #: one command source: a second writer's commands are refused (SourceLock)
+        self._source_lock = SourceLock(int(s.plant.command_timeout * 1e9))
         self._command_sub = self.create_subscription(JointTrajectory, 'wheel_commands',
                                                      self._on_command, QOS)
         self.joint_states_pub = self.create_publisher(JointState, 'joint_states', QOS)
@@ -184,6 +191,15 @@ class FakeBaseNode(Node):
 
     # ----------------------------------------------------------------- callbacks
     def _on_command(self, msg: JointTrajectory) -> None:
+        lock = self._source_lock
+        if not lock.accept(msg.header.frame_id, self.get_clock().now().nanoseconds):
+            self.last_refusal = (f'wheel_commands of a second source {lock.refused_source!r}'
+                                 f' (following {lock.source!r}; publishers: '
+                                 f'{self._command_writers()})')
+            if self._throttle('second source'):
+                self.get_logger().error(f'refused {self.last_refusal} '
+                                        f'({lock.refused} refused so far)')
+            return
         base = self.settings.base
         try:
             cmd = convert.wheel_command(msg, base.steer_joints, base.drive_joints)
@@ -200,6 +216,12 @@ class FakeBaseNode(Node):
             return
         self.plant.command(cmd)
         self.commands_received += 1
+
+    def _command_writers(self) -> str:
+        """Return the nodes publishing on wheel_commands, by namespace and name."""
+        infos = self.get_publishers_info_by_topic(self._command_sub.topic_name)
+        return ', '.join(sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                for i in infos)) or 'none'
 
     def _lost(self) -> bool:
         """Draw whether the next message is lost (drop_probability)."""
@@ -308,10 +330,14 @@ class FakeBaseNode(Node):
         self.joint_states_pub.publish(msg)
 
     def _publish_diagnostics(self, ns: int) -> None:
-        counts = (self.commands_refused, self.commands_dropped, self.joint_states_dropped)
+        counts = (self.commands_refused, self.commands_dropped, self.joint_states_dropped,
+                  self._source_lock.refused)
         new = [now - before for now, before in zip(counts, self._reported)]
         self._reported = counts
-        if new[0]:
+        if new[3]:
+            level, message = (DiagnosticStatus.ERROR,
+                              f'{new[3]} wheel_commands refused: {self.last_refusal}')
+        elif new[0]:
             level, message = (DiagnosticStatus.WARN,
                               f'{new[0]} wheel_commands refused, last: {self.last_refusal}')
         elif new[1] or new[2]:
@@ -324,12 +350,14 @@ class FakeBaseNode(Node):
             'commands_refused': self.commands_refused,
             'last_refusal': self.last_refusal,
             'commands_dropped': self.commands_dropped,
+            'second_source_refused': self._source_lock.refused,
             'joint_states_dropped': self.joint_states_dropped,
             'plant_steps': self.plant.steps,
             'clipped_steps': self.plant.clipped_steps,
             'wheel_slip': f'{self.slip:.6g}',
         }
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: wheel modules',
+        status = DiagnosticStatus(level=level,
+                                  name=f'{self.get_fully_qualified_name()}: wheel modules',
                                   message=message, hardware_id='cob_icm_controller',
                                   values=[KeyValue(key=k, value=str(v))
                                           for k, v in values.items()])

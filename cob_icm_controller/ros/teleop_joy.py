@@ -90,7 +90,7 @@ class JoyTeleopNode(Node):
                            f'{self.last_refusal}') if new else (DiagnosticStatus.OK, 'running'))
         values = {'joy_received': self.received, 'joy_refused': self.refused,
                   'last_refusal': self.last_refusal}
-        status = DiagnosticStatus(level=level, name=f'{self.get_name()}: Joy to Twist',
+        status = DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}: Joy to Twist',
                                   message=message, hardware_id='cob_icm_controller',
                                   values=[KeyValue(key=k, value=str(v))
                                           for k, v in values.items()])

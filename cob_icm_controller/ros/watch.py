@@ -15,6 +15,8 @@ the node puts in its diagnostics:
 
 from __future__ import annotations
 
+import os
+import socket
 import time
 from typing import Callable
 
@@ -108,3 +110,41 @@ class GraphClockWatch:
             self.problems = problems
             if problems and self.on_change is not None:
                 self.on_change(False)
+
+
+
+def source_id(node: Node) -> str:
+    """Return what names a command source: the node's namespace and name, host and pid.
+
+    icm_controller writes it into each wheel_commands header's frame_id, so that a base
+    can tell two controllers apart even when both were started under the same name.
+    """
+    return f'{node.get_fully_qualified_name()}@{socket.gethostname()}:{os.getpid()}'
+
+
+class SourceLock:
+    """Follow one command source, named by the header frame_id of its messages.
+
+    The first source heard is followed; messages of any other are refused (counted, the
+    last one named) until the followed source has been silent for ``timeout_ns`` (it
+    stopped or restarted): then the next message's source is followed.
+    """
+
+    def __init__(self, timeout_ns: int) -> None:
+        """Start following nobody."""
+        self.timeout_ns = timeout_ns
+        self.source: str | None = None
+        self.taken_ns: int | None = None
+        self.refused = 0
+        self.refused_source = ''
+
+    def accept(self, source: str, now_ns: int) -> bool:
+        """Return whether to take a message of ``source`` arriving at ``now_ns``."""
+        taken = self.taken_ns
+        if self.source is None or source == self.source or taken is None \
+                or not 0 <= now_ns - taken <= self.timeout_ns:
+            self.source, self.taken_ns = source, now_ns
+            return True
+        self.refused += 1
+        self.refused_source = source
+        return False

@@ -135,6 +135,18 @@ def test_a_second_controller_is_an_error_within_a_second(watch, processes):
                                    statuses(tap, '/icm_controller_b: ICM control')),
              timeout=5.0, what='the second controller at ERROR too')
     assert 'another controller drives this base' in output(second)
+    # the base follows one of them and says so, naming both
+    base_status = []
+    tap.create_subscription(DiagnosticArray, '/fake_base/diagnostics',
+                            lambda m: base_status.extend(m.status), 10)
+    wait_for(executor, lambda: any(st.level == ERROR for st in base_status), timeout=5.0,
+             what='fake_base at ERROR')
+    status = next(st for st in base_status if st.level == ERROR)
+    values = {kv.key: kv.value for kv in status.values}
+    print(f'fake_base: {status.name}: {status.message}')
+    assert status.name == '/fake_base: wheel modules'
+    assert '/icm_controller@' in status.message and '/icm_controller_b' in status.message
+    assert int(values['second_source_refused']) > 0
 
 
 def test_signals_during_the_ramp_still_end_in_rest(watch, processes):
