@@ -127,7 +127,8 @@ def cmd_sim(args) -> int:
         scenario = make_scenario(args.scenario, args.duration, args.seed)
         rate = number(params, 'rate_hz', 20.0)
         result = simulate(scenario, args.controller, base=base, controller_config=ctrl_cfg,
-                          plant_config=plant_cfg, rate_hz=rate, progress=True)
+                          plant_config=plant_cfg, rate_hz=rate, progress=True,
+                          guard=args.guard)
     except (ConfigError, ValueError) as exc:
         raise CliError(str(exc)) from None
     if args.plot:
@@ -224,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
     p.add_argument('--plot', metavar='DIR', help='write the paper-style figures into DIR')
+    p.add_argument('--guard', action='store_true',
+                   help="pass every command through icm_controller's output guard (as "
+                        "`demo` does)")
     p.set_defaults(func=cmd_sim)
 
     p = sub.add_parser('demo', help='icm_controller, fake_base and scenario_player in one '

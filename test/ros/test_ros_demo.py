@@ -28,7 +28,7 @@ def test_fast_demo_reproduces_the_core_closed_loop_through_the_topics(tmp_path):
     assert m['steer_rate_violations'] == 0 and m['drive_rate_violations'] == 0
     base, ctrl, plant, _ = load_all(None)
     core = simulate(make_scenario('fig8'), 'paper', base=base, controller_config=ctrl,
-                    plant_config=plant).metrics
+                    plant_config=plant, guard=True).metrics
     for key, value in core.items():
         if key == 'wall_time' or key not in m:          # plant internals are not on topics
             continue

@@ -125,7 +125,7 @@ def _exposed(tmp_path, domain_id: int, reached) -> dict:
 
 
 def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystick):
-    reference = simulate(make_scenario('fig8'), 'paper').metrics
+    reference = simulate(make_scenario('fig8'), 'paper', guard=True).metrics
     isolated = _demo(tmp_path, joystick, None)
     assert isolated['rms_twist_error'] == pytest.approx(reference['rms_twist_error'],
                                                         rel=1e-9)
@@ -139,7 +139,7 @@ def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystic
 
 
 def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreign_clock):
-    reference = simulate(make_scenario('fig8'), 'paper').metrics
+    reference = simulate(make_scenario('fig8'), 'paper', guard=True).metrics
     isolated = _demo(tmp_path, foreign_clock, None)
     # (clock_resends is not asserted 0 here: on a loaded machine a node can lag a step by
     # the 1 s that triggers a resend without any foreign clock)

@@ -1,0 +1,89 @@
+"""In one process (lockstep on simulated time): a rate change while driving, gains the
+discrete loop cannot take, JointStates that are too big or name a joint twice."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from rclpy.parameter import Parameter
+from rclpy.serialization import serialize_message
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from cob_icm_controller.core.guard import DEFAULT_LAG, MAX_STEP
+from cob_icm_controller.ros import convert
+from cob_icm_controller.ros.controller_node import IcmControllerNode
+from cob_icm_controller.ros.params import ParameterError
+from ros_testlib import cob3
+
+BASE = cob3('icm_controller')
+WATCH = {'wheel_commands': JointTrajectory, 'joint_states': JointState}
+UNSTABLE = {'k_p': 10000.0, 'virtual_mass': 0.001, 'v_max': 1000.0}
+
+
+def steps_from_measured(tap, since: int) -> float:
+    """Return the largest |drive rate command - last measured drive rate| after ``since``."""
+    js_t = np.array([convert.stamp_ns(m.header.stamp) for m in tap.got['joint_states']])
+    worst = 0.0
+    for msg in tap.got['wheel_commands'][since:]:
+        t = convert.stamp_ns(msg.header.stamp)
+        k = np.searchsorted(js_t, t, side='right') - 1
+        measured = np.array(tap.got['joint_states'][k].velocity[4:])
+        worst = max(worst, float(np.max(np.abs(np.array(msg.points[0].velocities[4:])
+                                                - measured))))
+    return worst
+
+
+def test_a_slow_rate_set_while_driving_never_steps_the_braked_wheels(rig):
+    r = rig(WATCH, controller={'controller': 'sphere'})
+    drive = lambda t: r.tap.twist('cmd_vel', 0.6, 0.0, 0.0)
+    r.run_for(2.0, each_step=drive)
+    r.flush()
+    n = len(r.tap.got['wheel_commands'])
+    result = r.ctrl.set_parameters([Parameter('rate_hz', value=0.1)])
+    assert result[0].successful, result[0].reason
+    r.run_for(25.0, each_step=drive)
+    r.flush()
+    later = r.tap.got['wheel_commands'][n:]
+    assert len(later) >= 2                                  # cycles 10 s apart
+    worst = steps_from_measured(r.tap, n)
+    print(f'{len(later)} commands at 0.1 Hz; largest step from the measured drive rates '
+          f'{worst:.3f} rad/s')
+    assert worst <= BASE['max_drive_accel'] * (MAX_STEP + DEFAULT_LAG) + 1e-9
+
+
+def test_gains_the_discrete_loop_cannot_take_are_refused_with_the_reason(rig, context):
+    with pytest.raises(ParameterError, match='k_nu'):
+        IcmControllerNode(context=context, overrides={**BASE, **UNSTABLE})
+    r = rig(WATCH)
+    r.run_for(0.5, each_step=lambda t: r.tap.twist('cmd_vel', 0.3, 0.0, 0.0))
+    result = r.ctrl.set_parameters([Parameter('virtual_mass', value=0.001)])
+    assert not result[0].successful
+    assert 'virtual_mass' in result[0].reason and 'cycle' in result[0].reason
+    result = r.ctrl.set_parameters([Parameter('rate_hz', value=0.1)])
+    assert not result[0].successful and 'k_nu' in result[0].reason
+    assert r.ctrl.settings.rate_hz == 20.0
+
+
+def test_a_joint_named_twice_is_refused_with_its_name(rig):
+    r = rig(WATCH)
+    r.run_for(0.3)
+    before = r.ctrl.rejected_joint_states
+    names = list(BASE['steer_joints']) + list(BASE['drive_joints'])
+    twice = JointState(name=names + [names[0]], position=[0.0] * 8 + [1.0])
+    r.tap.publish('joint_states', twice)
+    r.run_for(0.1)
+    assert r.ctrl.rejected_joint_states == before + 1
+    assert r.ctrl.feedback.position[0] != 1.0
+
+
+def test_the_joint_state_reader_refuses_oversized_and_doubled_messages_cheaply():
+    read = convert.JointStateReader()
+    big = JointState(name=[f'j{i}' for i in range(20_000)], position=[0.0] * 20_000)
+    with pytest.raises(convert.MessageError, match='not read'):
+        read(serialize_message(big))
+    with pytest.raises(convert.MessageError, match="'a' appears twice"):
+        read(serialize_message(JointState(name=['a', 'b', 'a'], position=[0.0] * 3)))
+    names, position, _ = read(serialize_message(JointState(name=['a', 'b'],
+                                                           position=[1.0, 2.0])))
+    assert names == ('a', 'b') and list(position) == [1.0, 2.0]
