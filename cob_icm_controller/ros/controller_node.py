@@ -403,7 +403,7 @@ class IcmControllerNode(Node):
         self.icm_target_pub = self.create_publisher(Vector3Stamped, 'icm_target', QOS)
         self.cmd_vel_active_pub = self.create_publisher(TwistStamped, 'cmd_vel_active', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
-        self._source_id = source_id(self)
+        self.source_id = source_id(self)
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
         self.watch = GraphClockWatch(self, ('wheel_commands',),
@@ -607,7 +607,7 @@ class IcmControllerNode(Node):
         """
         base = self.settings.base
         traj = JointTrajectory()
-        traj.header.frame_id = self._source_id     # names this controller to the base
+        traj.header.frame_id = self.source_id     # names this controller to the base
         traj.joint_names = list(base.steer_joints) + list(base.drive_joints)
         point = JointTrajectoryPoint()
         traj.points = [point]

@@ -93,7 +93,8 @@ def test_joint_state_reader_matches_rclpy_deserializer_and_joint_arrays():
                 fast += 1
             except convert._Undecided:
                 pass
-    assert taken > 1000 and fast == taken        # Fast DDS's CDR: read without rclpy
+    # (a name drawn twice is refused by both; the rest is read by the fast path)
+    assert taken > 500 and fast == taken         # Fast DDS's CDR: read without rclpy
 
 
 def test_joint_state_reader_refuses_truncated_and_foreign_bytes():
@@ -144,7 +145,7 @@ def test_wheel_commands_bytes_are_the_message(context):
             assert got.joint_names == (list(ctrl.settings.base.steer_joints)
                                        + list(ctrl.settings.base.drive_joints))
             assert (got.header.stamp.sec, got.header.stamp.nanosec) == divmod(stamp_ns, 10**9)
-            assert got.header.frame_id == ''
+            assert got.header.frame_id == ctrl.source_id
             (point,) = got.points
             assert point.positions == array.array(
                 'd', [*cmd.steer_angle, *cmd.drive_angle])
@@ -163,6 +164,7 @@ def test_wheel_commands_bytes_are_the_message(context):
 def test_partial_joint_states_between_two_cycles_are_all_merged(context, executor):
     """Several partial messages (any order, extra joints), one malformed among them."""
     ctrl = IcmControllerNode(context=context, overrides={**cob3('icm_controller'),
+                                                         'controller': 'direct',
                                                          'rate_hz': 0.5})
     tap = Tap(context, {}, use_sim_time=False)
     for node in (ctrl, tap):
