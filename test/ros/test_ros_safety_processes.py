@@ -83,7 +83,7 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     executor, tap = watch
     controller = processes('icm_controller', *PARAMS)
     processes('fake_base', *PARAMS)
-    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.0))
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.4))   # a turn
     moving(executor, tap)
     spin_for(executor, 0.5)
     os.kill(controller.pid, signal.SIGSTOP)
@@ -98,14 +98,17 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     # this process had last seen (the controller's are at most a transport later)
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     js_t = np.array(tap.log_ns['joint_states'])
-    worst = 0.0
+    worst = worst_steer = 0.0
     for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
         k = np.searchsorted(js_t, t) - 1
-        measured = np.array(tap.got['joint_states'][k].velocity[4:])
-        worst = max(worst, float(np.max(np.abs(drive_rates(msg) - measured))))
+        measured = np.array(tap.got['joint_states'][k].velocity)
+        rates = np.array(msg.points[0].velocities)
+        worst = max(worst, float(np.max(np.abs(rates[4:] - measured[4:]))))
+        worst_steer = max(worst_steer, float(np.max(np.abs(rates[:4] - measured[:4]))))
+    assert worst_steer <= BASE.max_steer_accel * (0.05 + DEFAULT_LAG) + 2.5
     first = drive_rates(tap.got['wheel_commands'][n])
     print(f'first command after the resume {np.max(np.abs(first)):.3f} rad/s; largest step '
-          f'from the measured drive rates {worst:.3f} rad/s')
+          f'from the measured drive rates {worst:.3f} rad/s, steering {worst_steer:.3f} rad/s')
     assert np.max(np.abs(first)) <= reach
     assert worst <= reach
     wait_for(executor, lambda: any(int(v['restarts']) >= 1 for *_, v in
@@ -253,3 +256,30 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     assert 18.0 <= rate <= 22.0
     assert gap < 0.1
     assert 'not read' in output(controller)
+
+
+def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    fake = processes('fake_base', *PARAMS)
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.4))
+    moving(executor, tap)
+    fake.kill()                                  # no rest, no goodbye
+    fake.wait(timeout=10.0)
+    n_js = len(tap.got['joint_states'])
+    processes('fake_base', *PARAMS)              # a new base, at rest, wheels at zero
+    wait_for(executor, lambda: len(tap.got['joint_states']) > n_js + 5, timeout=30.0,
+             what='the new base publishing')
+    t_back = tap.log_ns['joint_states'][n_js]
+    n = next(i for i, t in enumerate(tap.log_ns['wheel_commands']) if t > t_back)
+    wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
+             what='40 commands to the new base')
+    js_t = np.array(tap.log_ns['joint_states'])
+    worst = 0.0
+    for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
+        k = np.searchsorted(js_t, t) - 1
+        worst = max(worst, float(np.max(np.abs(
+            drive_rates(msg) - np.array(tap.got['joint_states'][k].velocity[4:])))))
+    print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s')
+    assert worst <= BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
+    assert 'Traceback' not in output(controller)
