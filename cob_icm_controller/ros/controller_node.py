@@ -42,6 +42,17 @@ Start-up: nothing is commanded until every wheel joint has been seen on ``joint_
 then the controller core is reset to the measured state (no jump in any set point).  Until
 then only diagnostics are published (level WARN, "waiting for joint_states").
 
+Output guard: every command passes :class:`~cob_icm_controller.core.guard.OutputGuard`
+(within every motor's rate and acceleration limits relative to the previous command, the
+time elapsed since it and the measured wheel states; corrected cycles counted in
+``guard_corrected_cycles``).  Gains that make the paper core's discrete loop unstable at
+``rate_hz`` are refused with the reason.  A cycle more than two periods late, the clock
+going back or a change of clock re-seeds the core from joint_states received after it
+(``restarts``; the cycles before publish nothing, ``held_cycles``).
+:class:`~cob_icm_controller.ros.watch.GraphClockWatch` reports another publisher on
+``wheel_commands``, several ``/clock`` publishers and a ``/clock`` standing still (ERROR,
+listed in ``problems``), on the wall clock.
+
 Shutdown (``close()``, called by main() on Ctrl-C / SIGTERM): a rest command (rates zero,
 steering angles held) is published and its delivery awaited briefly.
 """
