@@ -193,3 +193,13 @@ def test_the_flip_counter_sees_the_refused_gains_flip():
     assert flips(log.drive_rate_cmd) > 10
     assert np.max(np.abs(log.drive_rate_cmd)) > BASE.max_drive_rate
     assert math.isfinite(float(np.max(log.drive_rate_cmd)))
+
+
+def test_a_late_or_backward_cycle_breaks_the_continuity():
+    from cob_icm_controller.core.guard import continuity_break, fresh_within
+    assert continuity_break(0.05, 0.05) is None and continuity_break(0.1, 0.05) is None
+    assert 'stall' in continuity_break(0.1001, 0.05)
+    assert 'went back' in continuity_break(-0.001, 0.05)
+    assert fresh_within([10, 20], 10 + 100_000_000, 0.05)
+    assert not fresh_within([10, 20], 10 + 100_000_001, 0.05)
+    assert not fresh_within([-1, 20], 20, 0.05)

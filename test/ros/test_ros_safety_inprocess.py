@@ -14,6 +14,7 @@ from cob_icm_controller.core.guard import DEFAULT_LAG, MAX_STEP
 from cob_icm_controller.ros import convert
 from cob_icm_controller.ros.controller_node import IcmControllerNode
 from cob_icm_controller.ros.params import ParameterError
+from cob_icm_controller.ros.watch import SourceLock
 from ros_testlib import cob3
 
 BASE = cob3('icm_controller')
@@ -87,3 +88,14 @@ def test_the_joint_state_reader_refuses_oversized_and_doubled_messages_cheaply()
     names, position, _ = read(serialize_message(JointState(name=['a', 'b'],
                                                            position=[1.0, 2.0])))
     assert names == ('a', 'b') and list(position) == [1.0, 2.0]
+
+
+def test_the_source_lock_follows_the_first_source_until_it_falls_silent():
+    lock = SourceLock(timeout_ns=500_000_000)
+    assert lock.accept('/a@h:1', 0)
+    assert not lock.accept('/a@h:2', 50_000_000)             # same name, other process
+    assert lock.accept('/a@h:1', 100_000_000)
+    assert lock.refused == 1 and lock.refused_source == '/a@h:2'
+    assert not lock.accept('/b@h:3', 600_000_000)            # 0.5 s after /a@h:1: still
+    assert lock.accept('/b@h:3', 600_000_001)                # silent longer: let go
+    assert lock.source == '/b@h:3' and not lock.accept('/a@h:1', 650_000_000)
