@@ -36,13 +36,8 @@ ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'ge
 #: Imports that break the rules today, each with the reason; the work that removes one
 #: also removes its line here (the test fails on a line that no longer matches anything).
 ALLOWED = {
-    # bag/commands.py holds the bag subcommands of cob-icm and borrows the CLI's helpers;
-    # the cli package takes the commands over.
-    ('cob_icm_controller.bag.commands', 'cob_icm_controller.cli'),
     # the demo writes its figures itself; the command layer will draw them.
     ('cob_icm_controller.ros.demo', 'cob_icm_controller.plots'),
-    # the bag's run log draws its figures; the figures move beside the command layer.
-    ('cob_icm_controller.bag.runlog', 'cob_icm_controller.plots'),
 }
 
 

@@ -13,7 +13,7 @@ from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
 
 from bagcli_testlib import child_env, run_commands, write_sim_run
-from cob_icm_controller.bag.commands import main
+from cob_icm_controller.cli import main
 
 
 @pytest.fixture(scope='module')
