@@ -238,4 +238,9 @@ def run_arrays_from_icm(t, icm, target, gains: PotentialGains):
         step = np.column_stack([diff(icm[1:, 1], icm[:-1, 1]), np.diff(icm[:, 2])])
         velocity[1:] = step / dt
         force[1:] = gains.virtual_mass * np.diff(velocity, axis=0) / dt
+        # a jump (an antipodal flip, a pass over the pole) is no rate: left undrawn
+        jump = np.flatnonzero(np.hypot(step[:, 0], step[:, 1]) > MAX_STEP) + 1
+        velocity[jump] = np.nan
+        force[jump] = np.nan
+        force[np.minimum(jump + 1, t.size - 1)] = np.nan
     return error, force, velocity

@@ -401,12 +401,17 @@ def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True,
     measured = measured or result.metrics.get('controller') == 'direct'
     actual = data.measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
                                arrays['drive_rate'])
+    # only the paper controller logs eq 18-19's error, force and velocity; the others' are
+    # derived from their ICM path as a bag's are
+    paper = result.metrics.get('controller') == 'paper'
     written = plot_run(out_dir, model, result.controller_config.gains, t=arrays['t'],
                        target=arrays['target'], icm=arrays['icm'],
                        steer_rate_cmd=arrays['steer_rate_cmd'], actual=actual,
-                       error=arrays['error'], force=arrays['force'],
-                       velocity=arrays['velocity'], title=label or sim_label(result),
-                       measured=measured, force_source='the controller (eq 18 + eq 19)')
+                       error=arrays['error'] if paper else None,
+                       force=arrays['force'] if paper else None,
+                       velocity=arrays['velocity'] if paper else None,
+                       title=label or sim_label(result), measured=measured,
+                       force_source='the controller (eq 18 + eq 19)' if paper else None)
     if save_run:
         save_sim_run(result, out_dir)
     return written

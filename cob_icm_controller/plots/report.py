@@ -294,11 +294,16 @@ def _sim_dir_section(path: Path, out: Path, measured: bool) -> dict:
     from .data import measured_icm
     actual = measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
                           arrays['drive_rate'])
+    controller = meta.get('metrics', {}).get('controller')
+    paper = controller == 'paper'       # only it logs eq 18-19's values; see plot_sim
     files = plot_run(out, model, gains, t=arrays['t'], target=arrays['target'],
                      icm=arrays['icm'], steer_rate_cmd=arrays['steer_rate_cmd'], actual=actual,
-                     error=arrays['error'], force=arrays['force'], velocity=arrays['velocity'],
-                     title=meta.get('label', path.name), measured=measured,
-                     force_source='the controller (eq 18 + eq 19)')
+                     error=arrays['error'] if paper else None,
+                     force=arrays['force'] if paper else None,
+                     velocity=arrays['velocity'] if paper else None,
+                     title=meta.get('label', path.name),
+                     measured=measured or controller == 'direct',
+                     force_source='the controller (eq 18 + eq 19)' if paper else None)
     quantities = figure_metrics(model, gains, arrays['t'], arrays['icm'],
                                 arrays['steer_rate_cmd'], actual)
     return {'title': meta.get('label', path.name), 'figures': files,

@@ -184,3 +184,15 @@ def test_force_from_a_recorded_icm_matches_the_controllers(random_runs):
     np.testing.assert_allclose(error[1:], log.error[1:], atol=1e-9)
     np.testing.assert_allclose(velocity[1:], log.velocity[1:], atol=1e-6)
     np.testing.assert_allclose(force[2:], log.force[2:], atol=1e-6)
+
+
+def test_derived_rates_are_not_drawn_across_a_flip():
+    """A recorded ICM that flips to its antipode: no velocity or force at the flip."""
+    t = np.arange(6) * 0.05
+    icm = np.array([[1, 0.10, 0.5], [1, 0.12, 0.5], [1, 0.14, 0.5],
+                    [-1, 0.14 + np.pi, -0.5], [-1, 0.16 + np.pi, -0.5],
+                    [-1, 0.18 + np.pi, -0.5]])
+    _, force, velocity = data.run_arrays_from_icm(t, icm, icm, PotentialGains())
+    assert np.isnan(velocity[3]).all() and np.isfinite(velocity[[1, 2, 4, 5]]).all()
+    assert np.isnan(force[3:5]).all()
+    np.testing.assert_allclose(velocity[4], [0.4, 0.0], atol=1e-9)
