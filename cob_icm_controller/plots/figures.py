@@ -418,9 +418,17 @@ def plot_sim(result, out_dir, measured: bool = False, save_run: bool = True,
 
 
 def save_sim_run(result, out_dir) -> None:
-    """Write ``run.npz`` and ``run.json`` of a sim result into ``out_dir``."""
+    """Write ``run.npz`` and ``run.json`` of a sim result into ``out_dir``.
+
+    ``run.npz`` holds what the figures draw (the measured ICM instead of the wheel states
+    it comes from), in float32 but for the times: a 2 h run is about 10 MB.
+    """
     out = Path(out_dir)
-    np.savez_compressed(out / 'run.npz', **sim_arrays(result))
+    a = sim_arrays(result)
+    measured = data.measured_icm(result.model, a.pop('steer_angle'), a.pop('steer_rate'),
+                                 a.pop('drive_rate'))
+    arrays = {k: (v if k == 't' else np.asarray(v, dtype=np.float32)) for k, v in a.items()}
+    np.savez_compressed(out / 'run.npz', measured=measured.astype(np.float32), **arrays)
     meta = {'kind': 'sim', 'label': sim_label(result), 'metrics': result.metrics,
             'base': asdict(result.model.config),
             'gains': asdict(result.controller_config.gains)}

@@ -286,14 +286,15 @@ def _sim_dir_section(path: Path, out: Path, measured: bool) -> dict:
     from .figures import plot_run
     try:
         meta = json.loads((path / 'run.json').read_text(encoding='utf-8'))
-        arrays = dict(np.load(path / 'run.npz'))
+        with np.load(path / 'run.npz') as npz:
+            arrays = {k: npz[k] for k in ('t', 'target', 'icm', 'steer_rate_cmd', 'measured',
+                                           'error', 'force', 'velocity')}
         model = BaseModel(BaseConfig(**meta['base']))
         gains = PotentialGains(**meta['gains'])
     except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
         raise ReportError(f'{path}: not a readable sim run ({exc})') from None
-    from .data import measured_icm
-    actual = measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
-                          arrays['drive_rate'])
+    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+    actual = arrays['measured']
     controller = meta.get('metrics', {}).get('controller')
     paper = controller == 'paper'       # only it logs eq 18-19's values; see plot_sim
     files = plot_run(out, model, gains, t=arrays['t'], target=arrays['target'],
