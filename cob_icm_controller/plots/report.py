@@ -286,19 +286,25 @@ def _sim_dir_section(path: Path, out: Path, measured: bool) -> dict:
     from .figures import plot_run
     try:
         meta = json.loads((path / 'run.json').read_text(encoding='utf-8'))
-        arrays = dict(np.load(path / 'run.npz'))
+        with np.load(path / 'run.npz') as npz:
+            arrays = {k: npz[k] for k in ('t', 'target', 'icm', 'steer_rate_cmd', 'measured',
+                                           'error', 'force', 'velocity')}
         model = BaseModel(BaseConfig(**meta['base']))
         gains = PotentialGains(**meta['gains'])
     except (OSError, ValueError, KeyError, TypeError, ConfigError) as exc:
         raise ReportError(f'{path}: not a readable sim run ({exc})') from None
-    from .data import measured_icm
-    actual = measured_icm(model, arrays['steer_angle'], arrays['steer_rate'],
-                          arrays['drive_rate'])
+    arrays = {k: np.asarray(v, dtype=float) for k, v in arrays.items()}
+    actual = arrays['measured']
+    controller = meta.get('metrics', {}).get('controller')
+    paper = controller == 'paper'       # only it logs eq 18-19's values; see plot_sim
     files = plot_run(out, model, gains, t=arrays['t'], target=arrays['target'],
                      icm=arrays['icm'], steer_rate_cmd=arrays['steer_rate_cmd'], actual=actual,
-                     error=arrays['error'], force=arrays['force'], velocity=arrays['velocity'],
-                     title=meta.get('label', path.name), measured=measured,
-                     force_source='the controller (eq 18 + eq 19)')
+                     error=arrays['error'] if paper else None,
+                     force=arrays['force'] if paper else None,
+                     velocity=arrays['velocity'] if paper else None,
+                     title=meta.get('label', path.name),
+                     measured=measured or controller == 'direct',
+                     force_source='the controller (eq 18 + eq 19)' if paper else None)
     quantities = figure_metrics(model, gains, arrays['t'], arrays['icm'],
                                 arrays['steer_rate_cmd'], actual)
     return {'title': meta.get('label', path.name), 'figures': files,
