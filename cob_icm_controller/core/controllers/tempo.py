@@ -91,6 +91,7 @@ class TempoController(Controller):
             self.s_rate
         self._xs, self._ys = model.geometry_lists()
         self._d, self._r, self._dw = float(model.d_max), float(model.r), float(model.d_w)
+        self._steer_limit, self._drive_limit = c.max_steer_rate, c.max_drive_rate
         self.clipped_cycles = 0
         self._start(WheelState.zeros(model.n))
 
@@ -451,6 +452,16 @@ class TempoController(Controller):
         count = max(int(self.points), 1)
         samples = [self._sample(self._time + j * dt / count) for j in range(count + 1)]
         n = self.model.n
+        # the last resort: a plan may overshoot a rate limit between its grid points by a
+        # little; no command leaves the limits (counted in clipped_cycles)
+        clipped = False
+        for sm in samples:
+            for values, limit in ((sm[3], self._steer_limit), (sm[5], self._drive_limit)):
+                for i, v in enumerate(values):
+                    if v > limit or v < -limit:
+                        values[i] = limit if v > 0.0 else -limit
+                        clipped = True
+        self.clipped_cycles += clipped
         drive_angle = [list(self._drive_angle)]
         for j in range(count):
             a, b = samples[j], samples[j + 1]
