@@ -203,7 +203,7 @@ def compute_metrics(model: BaseModel, *, t_actual, steer_rate_cmd, drive_rate_cm
                     steer_angle, steer_rate, drive_rate, target_limited, target_index,
                     target_times, initial_twist=None, delay: float = 0.01,
                     start_states=None, initial_state=None) -> dict:
-    """Compute the section-5 metrics; arrays are per cycle (K, ...) as named.
+    """Compute the run metrics; arrays are per cycle (K, ...) as named.
 
     ``initial_twist`` is the base's twist before the first sample (at rest if omitted).
     ``target_limited`` is per sample (K, 3).  ``start_states`` (angle, steer rate, drive rate;
