@@ -7,16 +7,20 @@ reference angle (reference rate as feedforward plus ``steer_position_gain`` time
 error); each drive motor tracks its reference rate.  Within one integration step a motor's
 rate changes linearly towards its demand by at most ``max_accel * step`` and never beyond
 the rate limit, so a reference that is itself within the limits is followed exactly and one
-that is not is clipped, never exceeded.  A command of several points (ascending times from start, as in a
+that is not is clipped, never exceeded.
+
+A command of several points (ascending times from start, as in a
 trajectory_msgs/JointTrajectory) is followed as ros2_controllers' joint_trajectory_controller
 follows one: between two points each motor's reference is the cubic through their positions
 and rates (the quintic through positions, rates and accelerations when those are given),
 from the last point on it is that point's segment as above, and a first point due later than
 the command takes effect is reached by the same interpolation from the reference in force
 then (the controller's interpolation from its desired state).  A new command replaces the
-points of an older one that are not yet due.  Commands take effect ``delay`` seconds after
-they are given (the paper's 10 ms).  When no command has arrived for ``command_timeout`` seconds
-the motors brake to rest within their limits.
+points of an older one that are not yet due.
+
+Commands take effect ``delay`` seconds after they are given (the paper's 10 ms).  When no
+command has arrived for ``command_timeout`` seconds the motors brake to rest within their
+limits.
 
 The motors are integrated one by one with plain floats: at 2N = 8 motors numpy's per-call
 overhead made the vectorised form five times slower (27 us against 5 us per step here).
