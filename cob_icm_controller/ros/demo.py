@@ -645,7 +645,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         metrics['clock_resends'] = sum(resends.values())
         recorded = dict(data.counts)
         published = dict(published)
-        messages = sum(recorded.values()) + recorder.derived
+        messages = sum(recorded.values())
         metrics.update({
             'messages_published': sum(published.values()), 'messages_recorded': messages,
             'count_mismatch_topics': sorted(t for t in recorded
@@ -664,7 +664,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                steer_rate_cmd=run.steer_rate_cmd, actual=actual,
                                title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
             (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
-        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded)
+        # the bag holds, beside them, what the recorder wrote itself (transforms, URDF)
+        return DemoResult(metrics, run, bag_path, figures, messages + recorder.derived,
+                          published, recorded)
     except LockstepTimeout as exc:
         raise DemoError(f'a node stopped reacting: {exc}'
                         f'{_stall_state(ctrl, player, fake)}') from None

@@ -46,7 +46,10 @@ def test_random_soak_through_both_nodes(tmp_path):
     counts = {t['topic_metadata']['name']: t['message_count']
               for t in meta['rosbag2_bagfile_information']['topics_with_message_count']}
     # every message published was recorded: the nodes' publish calls, counted per topic,
-    # equal the recorder's and the bag's counts
+    # equal the recorder's and the bag's counts (beside what the recorder writes itself:
+    # the transforms from odom and joint_states, one per odom message, and the URDF)
+    derived = {t: counts.pop(t) for t in ('/tf', '/tf_static', '/robot_description')}
+    assert derived == {'/tf': counts['/odom'], '/tf_static': 1, '/robot_description': 1}
     assert result.published == result.recorded == counts
     assert m['count_mismatch_topics'] == []
     assert m['messages_published'] == m['messages_recorded'] == sum(counts.values())
@@ -57,13 +60,13 @@ def test_random_soak_through_both_nodes(tmp_path):
     steps = int(round((DURATION + 0.05) * 100)) + 1
     assert {counts[t] for t in STEP_TOPICS if t != '/clock'} == {steps}
     assert counts['/clock'] == steps + m['clock_resends']
-    assert sum(counts.values()) == result.messages
+    assert sum(counts.values()) + sum(derived.values()) == result.messages
     # and the independent reader opens it with the same topics and counts, and decodes
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
     typestore = get_typestore(Stores.ROS2_JAZZY)
     with Reader(result.bag) as reader:
-        assert {c.topic: c.msgcount for c in reader.connections} == counts
+        assert {c.topic: c.msgcount for c in reader.connections} == {**counts, **derived}
         commands = [typestore.deserialize_cdr(raw, conn.msgtype)
                     for conn, _, raw in reader.messages()
                     if conn.topic == '/wheel_commands']
