@@ -6,9 +6,9 @@ Topics (relative names; QoS reliable, volatile, depth 10):
   wrong names or lengths are refused with a logged reason), and std_msgs/Float64MultiArray
   on ``steer_controller/commands`` and ``drive_controller/commands`` (:mod:`.forward`);
 * publishes sensor_msgs/JointState on ``joint_states`` (eight joints, position and
-  velocity), nav_msgs/Odometry on ``fake_base/odom`` (its ground truth, ``odom_frame`` -> ``base_frame``, pose
-  integrated from the forward-kinematics twist) and std_msgs/Float64 on ``wheel_slip``, once
-  per integration step of 1/``rate_hz``;
+  velocity), nav_msgs/Odometry on ``fake_base/odom`` (its ground truth; ``odom_frame`` ->
+  ``base_frame``, pose integrated from the forward-kinematics twist) and std_msgs/Float64
+  on ``wheel_slip``, once per integration step of 1/``rate_hz``;
 * with ``publish_clock``: rosgraph_msgs/Clock on ``/clock``;
 * diagnostic_msgs/DiagnosticArray on ``~/diagnostics`` (``fake_base/diagnostics``; remap it
   to ``diagnostics`` to merge it with the controller's) once per second of its time: the

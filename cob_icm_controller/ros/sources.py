@@ -56,8 +56,8 @@ def source_types(values: Sequence[str], n_sources: int) -> tuple[str, ...]:
     return values
 
 
-def stamp_age_ns(sec: int, nanosec: int, now_ns: int) -> int | None:
-    """Return the receive time a stamp stands for (ns), or None for a zero stamp."""
+def stamp_time_ns(sec: int, nanosec: int) -> int | None:
+    """Return the time (ns) a header stamp says, or None for a zero stamp."""
     if sec == 0 and nanosec == 0:
         return None
     return sec * 1_000_000_000 + nanosec
@@ -74,7 +74,7 @@ class CommandInputs:
 
     def __init__(self, node, sources: Sequence, pinned: Sequence[str], qos,
                  accept: Callable, now_ns: Callable[[], int], throttle) -> None:
-        """Subscribe each source with its pinned type (Twist for ``auto`` until publishers show)."""
+        """Subscribe each source with its pinned type (Twist for auto until publishers show)."""
         self.node = node
         self.sources = list(sources)
         self.pinned = tuple(pinned)
@@ -107,7 +107,7 @@ class CommandInputs:
     def _on_stamped(self, source, msg: TwistStamped) -> None:
         now = self.now_ns()
         stamp = msg.header.stamp
-        at = stamp_age_ns(stamp.sec, stamp.nanosec, now)
+        at = stamp_time_ns(stamp.sec, stamp.nanosec)
         if at is None:
             at = now
         elif at > now + FUTURE_TOLERANCE * 1e9 or at < now - PAST_LIMIT * 1e9:
