@@ -50,7 +50,8 @@ def test_tf_message_hash_is_derived_from_transform_stamped() -> None:
 def test_schema_text_is_built_like_any_other() -> None:
     text, encoding = definition_and_encoding(TF_TYPE)
     assert encoding == 'ros2msg'
-    assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80 + '\nMSG: geometry_msgs/TransformStamped\n')
+    assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80
+                           + '\nMSG: geometry_msgs/TransformStamped\n')
     ts, _ = definition_and_encoding('geometry_msgs/msg/TransformStamped')
     assert text.endswith(ts)
     assert 'MSG: geometry_msgs/Quaternion' in text

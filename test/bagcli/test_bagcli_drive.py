@@ -49,7 +49,8 @@ def test_replayed_teleop_bag_drives_the_base(context, executor, tmp_path, vx, vy
     ctrl = IcmControllerNode(context=context, overrides=load_params(None, 'icm_controller'))
     probe = Node('probe', context=context)
     poses = []
-    probe.create_subscription(Odometry, 'fake_base/odom', lambda m: poses.append(m.pose.pose.position), 10)
+    probe.create_subscription(Odometry, 'fake_base/odom',
+                              lambda m: poses.append(m.pose.pose.position), 10)
     for n in (fake, ctrl, probe):
         executor.add_node(n)
     player = Player(context, bag, remaps={'/teleop/cmd_vel_stamped': 'cmd_vel/joy'})

@@ -199,7 +199,8 @@ def test_lost_and_late_messages_keep_the_limits_and_slip_is_reported_honestly(
     states = [truth[k] for k in times]
     assert_states_within_limits(np.array(times) * 1e-9, states)
     # wheel_slip and odom: what the real wheels do, every step, never lost or late
-    slips = {stamp(o): s.data for o, s in zip(r.tap.got['fake_base/odom'], r.tap.got['wheel_slip'])}
+    slips = {stamp(o): s.data
+             for o, s in zip(r.tap.got['fake_base/odom'], r.tap.got['wheel_slip'])}
     assert len(slips) == len(truth)
     for t_ns in times:
         s = truth[t_ns]

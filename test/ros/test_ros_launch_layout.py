@@ -47,8 +47,8 @@ def test_every_executable_the_launch_file_starts_is_an_entry_point() -> None:
 
 def test_the_parameter_file_it_names_is_installed() -> None:
     text = LAUNCH.read_text()
-    match = re.search(r"PathJoinSubstitution\(\[FindPackageShare\(PACKAGE\), '(\w+)', '([\w.]+)'\]\)",
-                      text)
+    match = re.search(r"PathJoinSubstitution\(\[FindPackageShare\(PACKAGE\), "
+                      r"'(\w+)', '([\w.]+)'\]\)", text)
     assert match, 'no parameter file found in the launch file'
     folder, name = match.groups()
     assert (REPO / folder / name).is_file()
