@@ -120,7 +120,7 @@ class LiveViewNode(Node):
                                                     host='127.0.0.1', port=port,
                                                     context=self.fox)
             except Exception as exc:   # noqa: BLE001 - the SDK's bind error
-                raise StartupError(f'foxglove_view: cannot serve on 127.0.0.1:{port} '
+                raise StartupError(f'cannot serve on 127.0.0.1:{port} '
                                    f'({" ".join(str(exc).split())})') from None
             self.get_logger().info(f'serving Foxglove on ws://127.0.0.1:{self.server.port}')
         self._subs = [

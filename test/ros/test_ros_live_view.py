@@ -145,3 +145,15 @@ def test_demo_serves_its_run_to_a_websocket_client(tmp_path):
         assert counts.get('/tf', 0) > 10 and counts.get('/odom', 0) > 10, counts
     finally:
         client.close()
+
+
+def test_a_port_in_use_is_one_line(context):
+    from cob_icm_controller.ros.runtime import StartupError
+    port = free_port()
+    first = LiveViewNode(context=context, overrides={'port': port})
+    try:
+        with pytest.raises(StartupError, match=f'cannot serve on 127.0.0.1:{port}'):
+            LiveViewNode('second_view', context=context, overrides={'port': port})
+    finally:
+        first.close()
+        first.destroy_node()
