@@ -671,7 +671,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         metrics['clock_resends'] = sum(resends.values())
         recorded = dict(data.counts)
         published = dict(published)
-        messages = sum(recorded.values()) + recorder.derived
+        messages = sum(recorded.values())
         planned = int(round(scene.duration * ctrl.settings.rate_hz))
         metrics.update({
             'messages_published': sum(published.values()), 'messages_recorded': messages,
@@ -695,8 +695,9 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
                                steer_rate_cmd=run.steer_rate_cmd, actual=actual,
                                title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
             (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
-        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded,
-                          shortfalls)
+        # the bag holds, beside them, what the recorder wrote itself (transforms, URDF)
+        return DemoResult(metrics, run, bag_path, figures, messages + recorder.derived,
+                          published, recorded, shortfalls)
     except LockstepTimeout as exc:
         raise DemoError(f'a node stopped reacting: {exc}'
                         f'{_stall_state(ctrl, player, fake)}') from None
