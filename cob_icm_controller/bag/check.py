@@ -164,6 +164,7 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
     """Recompute the run's cycles; return recomputed and matched recorded arrays."""
     from ..core.base import WheelState
     from ..core.controllers import make_controller
+    from ..core.guard import OutputGuard
     from ..core.icm import twist_to_icm
     from ..core.plant import WheelModulePlant
     s = settings
@@ -187,6 +188,7 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
                              np.zeros(n))
     plant = WheelModulePlant(s.base, s.plant_config, initial)
     ctrl = make_controller(s.controller, s.model, s.controller_config, 1.0 / s.rate_hz)
+    guard = OutputGuard(s.base, 1.0 / s.rate_hz)        # as icm_controller publishes
     step_ns = s.plant_step_ns
     step_s = step_ns * 1e-9
 
@@ -251,7 +253,8 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
         else:
             icm = twist_to_icm(best[1], s.model.d_max, target[1], target[2])
             target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
-        cmd = ctrl.step(target, measured)
+        cmd = guard.apply(ctrl.step(target, measured), measured,
+                          (t_ns - int(cycle_ns[k - 1])) * 1e-9 if k else None)
         icm_state[k] = ctrl.icm
         icm_target[k] = ctrl.limited_target(target)
         plant.command(cmd)
