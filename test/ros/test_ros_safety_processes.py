@@ -26,6 +26,8 @@ from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixt
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.signals import SignalHandlerOptions
 
 pytestmark = pytest.mark.multiprocess
@@ -283,3 +285,26 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s')
     assert worst <= BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     assert 'Traceback' not in output(controller)
+
+
+def test_use_sim_time_set_at_run_time_without_a_clock_is_said(watch, processes):
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.4, 0.0, 0.0))
+    moving(executor, tap, speed=2.0)
+    client = AsyncParameterClient(tap, 'icm_controller')
+    wait_for(executor, client.services_are_ready, timeout=10.0, what='the parameter services')
+    future = client.set_parameters([Parameter('use_sim_time', value=True)])
+    wait_for(executor, future.done, timeout=10.0, what='set_parameters')
+    t0 = time.monotonic()
+    wait_for(executor, lambda: 'now simulated time' in output(controller)
+             and 'has not advanced' in output(controller), timeout=3.0,
+             what='the clock switch and the missing /clock said')
+    print(f'use_sim_time switch and missing /clock said {time.monotonic() - t0:.3f} s after')
+    assert time.monotonic() - t0 < 2.0
+    t1 = time.monotonic_ns()
+    wait_for(executor, lambda: any(level == ERROR and 'not advanced' in message for
+                                   t, level, message, _ in
+                                   statuses(tap, '/icm_controller: ICM control') if t >= t1),
+             timeout=2.0, what='diagnostics about the missing /clock')
