@@ -158,7 +158,7 @@ def flips(rates: np.ndarray, floor: float = 0.05, run: int = 5) -> int:
     return count
 
 
-@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow],
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow],
           phases=[Phase.explicit, Phase.generate])
 @example(k_p=1e4, k_nu=4.0, v_max=1e3, mass=1.0, rho_gain=1e3, rho_accel=1e3, eta=8.0,
          name='paper')
