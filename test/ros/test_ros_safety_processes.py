@@ -268,6 +268,7 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     moving(executor, tap)
     fake.kill()                                  # no rest, no goodbye
     fake.wait(timeout=10.0)
+    spin_for(executor, 0.5)                      # the dead base's last joint_states
     n_js = len(tap.got['joint_states'])
     processes('fake_base', *PARAMS)              # a new base, at rest, wheels at zero
     wait_for(executor, lambda: len(tap.got['joint_states']) > n_js + 5, timeout=30.0,
