@@ -630,7 +630,8 @@ class IcmControllerNode(Node):
         self._cmd_vel_active_msg.header.frame_id = 'base_link'
         self._diagnostic_values = [KeyValue(key=key) for key in DIAGNOSTIC_KEYS]
         self._diagnostic_status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: ICM control', hardware_id='cob_icm_controller',
+            name=f'{self.get_fully_qualified_name()}: ICM control',
+            hardware_id='cob_icm_controller',
             values=self._diagnostic_values)
         self._diagnostic_array = DiagnosticArray(status=[self._diagnostic_status])
 
