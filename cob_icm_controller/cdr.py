@@ -26,6 +26,8 @@ from itertools import repeat
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
+from .errors import CobIcmError
+
 __all__ = [
     'CdrError',
     'EMBEDDED_MSG',
@@ -48,7 +50,7 @@ HEADER_LE = b'\x00\x01\x00\x00'     # encapsulation: plain CDR, little-endian
 _HEADER_BE = b'\x00\x00\x00\x00'
 
 
-class CdrError(ValueError):
+class CdrError(CobIcmError, ValueError):
     """Bytes that are no CDR message of the expected type, or a type with no layout."""
 
 

@@ -43,6 +43,11 @@ icm_controller:
     # input sources, highest priority first, and their priorities
     sources: [cmd_vel/joy, cmd_vel/arm, cmd_vel/nav, cmd_vel]
     priorities: [100, 50, 10, 0]
+    # the message type of each source: auto follows its publishers (Twist or TwistStamped)
+    source_types: [auto, auto, auto, auto]
+    # trajectory: JointTrajectory on wheel_commands; forward: ros2_control forward-command
+    # arrays on steer_controller/commands and drive_controller/commands
+    output: trajectory
     # potential field, paper's Fig. 7
     k_p: 6.0
     eta: 8.0

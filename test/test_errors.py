@@ -13,6 +13,8 @@ from cob_icm_controller.errors import BagError, CliError, CobIcmError, ConfigErr
 def _public_exceptions():
     """Yield (module name, class) for every public exception class the package defines."""
     for info in pkgutil.walk_packages(cob_icm_controller.__path__, 'cob_icm_controller.'):
+        if info.name.endswith('.__main__'):      # runs the command line when imported
+            continue
         module = importlib.import_module(info.name)
         for name, obj in vars(module).items():
             if (inspect.isclass(obj) and issubclass(obj, BaseException)

@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import CobIcmError
+
 DEFAULT_CONTROLLERS = ('paper', 'direct', 'sphere')
 
 #: a line under each figure: what it shows and how to read it
@@ -55,7 +57,7 @@ CAPTIONS = {
 }
 
 
-class ReportError(Exception):
+class ReportError(CobIcmError):
     """A user-facing failure: one line."""
 
 

@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import numpy_oracles as oracle
 import pytest
 
 from cob_icm_controller.core.base import BaseConfig, BaseModel, WheelCommand
@@ -31,9 +32,9 @@ def test_rotation_on_the_spot_with_offset_and_coupling() -> None:
     """Wheels tangent to the circle, drive rates compensated: pure omega, no slip."""
     omega = 0.8
     twist = np.array([0.0, 0.0, omega])
-    steer, _ = MODEL.steer_angles(MODEL.axis_velocity(twist), np.zeros(MODEL.n))
+    steer, _ = oracle.steer_angles(MODEL, MODEL.axis_velocity(twist), np.zeros(MODEL.n))
     steer_rate = np.zeros(MODEL.n)
-    drive = MODEL.drive_rates(twist, steer, steer_rate)
+    drive = oracle.drive_rates(MODEL, twist, steer, steer_rate)
     odom = WheelOdometry(MODEL)
     for k in range(51):                                   # 0.5 s
         odom.update(steer, steer_rate, drive, k * 10_000_000)
@@ -73,8 +74,8 @@ def test_odometry_follows_a_plant_driven_on_a_curve() -> None:
     """The plant's wheels on a curve, odometry against the twist integrated finely."""
     plant = WheelModulePlant(MODEL.config)
     twist = np.array([0.3, 0.1, 0.4])
-    steer, _ = MODEL.steer_angles(MODEL.axis_velocity(twist), np.zeros(MODEL.n))
-    drive = MODEL.drive_rates(twist, steer, np.zeros(MODEL.n))
+    steer, _ = oracle.steer_angles(MODEL, MODEL.axis_velocity(twist), np.zeros(MODEL.n))
+    drive = oracle.drive_rates(MODEL, twist, steer, np.zeros(MODEL.n))
     z = np.zeros(MODEL.n)
     odom = WheelOdometry(MODEL)
     truth = np.zeros(3)

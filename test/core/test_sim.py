@@ -111,9 +111,9 @@ def test_cli_sim_json_and_plot(tmp_path):
     metrics = json.loads(proc.stdout.strip().splitlines()[-1])
     assert CONTRACT_METRICS <= set(metrics)
     assert metrics['scenario'] == 'fig8' and metrics['controller'] == 'paper'
-    for name in ('fig8a_icm_path.png', 'fig8b_setpoints.png', 'fig8c_error_force_velocity.png',
-                 'fig9a_icm_configurations.png', 'fig9b_steer_rate_histogram.png'):
+    for name in ('fig8a_icm_path.png', 'fig8b_setpoints.png', 'fig8c_error_force_velocity.png'):
         assert (tmp_path / name).stat().st_size > 10_000
+    assert not list(tmp_path.glob('fig9*')), 'a 10 s run gets no Fig. 9'
 
 
 @pytest.mark.parametrize('args, words', [
@@ -158,7 +158,7 @@ def test_cli_wrong_typed_config_names_the_parameter(tmp_path, yaml_text, words):
 def test_plot_of_a_run_without_motion(tmp_path):
     proc = _cli('sim', '--duration', '0.5', '--plot', str(tmp_path))
     assert proc.returncode == 0, proc.stderr
-    assert (tmp_path / 'fig9a_icm_configurations.png').stat().st_size > 10_000
+    assert (tmp_path / 'fig8a_icm_path.png').stat().st_size > 10_000      # no motion: no failure
 
 
 def test_settle_time_skips_the_rest_the_base_starts_from(fig8_paper):

@@ -7,6 +7,7 @@ These check the data the plotting functions hand to matplotlib (plots/data.py), 
 from __future__ import annotations
 
 import numpy as np
+import numpy_oracles as oracle
 import pytest
 
 from cob_icm_controller.core.angles import diff
@@ -99,9 +100,10 @@ def test_measured_icm_is_undefined_below_the_rho_floor():
 
 def _wheels_for(model, twist):
     """Wheel states (K, N) that move the base with each twist: steering still, drives rolling."""
-    angle, _ = model.steer_angles(model.axis_velocity(twist), np.zeros((len(twist), model.n)))
+    angle, _ = oracle.steer_angles(model, model.axis_velocity(twist),
+                                  np.zeros((len(twist), model.n)))
     rate = np.zeros_like(angle)
-    return angle, rate, model.drive_rates(twist, angle, rate)
+    return angle, rate, oracle.drive_rates(model, twist, angle, rate)
 
 
 def test_influence_spans_cover_exactly_the_samples_inside_r0():

@@ -73,7 +73,10 @@ def test_the_recorder_records_topics_the_nodes_publish() -> None:
     tree = ast.parse(LAUNCH.read_text())
     recorded = next(ast.literal_eval(n.value) for n in ast.walk(tree)
                     if isinstance(n, ast.Assign) and getattr(n.targets[0], 'id', '') == 'RECORDED')
-    sources = ''.join(p.read_text() for p in (REPO / 'cob_icm_controller' / 'ros').glob('*.py'))
+    package = REPO / 'cob_icm_controller'
+    # the nodes' own topic names, and the input sources' defaults in the parameter table
+    sources = ''.join(p.read_text() for p in [*(package / 'ros').glob('*.py'),
+                                              package / 'core' / 'parameters.py'])
     for topic in recorded:
         assert f"'{topic}'" in sources, topic
 
