@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 
@@ -63,3 +64,10 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     except BrokenPipeError:
         return 1
+    except Exception as exc:       # noqa: BLE001 - a defect: one line, the trace on request
+        if os.environ.get('COB_ICM_TRACEBACK'):
+            raise
+        text = ' '.join(str(exc).split()) or type(exc).__name__
+        print(f'cob-icm {args.command}: internal error: {type(exc).__name__}: {text} '
+              '(a bug; COB_ICM_TRACEBACK=1 shows where)', file=sys.stderr)
+        return 70

@@ -250,6 +250,12 @@ TELEOP_KEYBOARD = (
           'until a stop key', 's', 0.0, 60.0),
 )
 
+#: foxglove_view's parameters: the base, the keep-out ellipses it draws, its port.
+FOXGLOVE_VIEW = BASE + tuple(p for p in CONTROLLER if p.name in ('a', 'b')) + (
+    Param('port', 8765, 'WebSocket port on 127.0.0.1 (0: any free port)', '', 0, 65535,
+          read_only=True),
+)
+
 #: node name -> its parameters, in the order they are declared
 NODES = {
     'icm_controller': CONTROLLER,
@@ -257,6 +263,7 @@ NODES = {
     'scenario_player': SCENARIO_PLAYER,
     'teleop_joy': TELEOP_JOY,
     'teleop_keyboard': TELEOP_KEYBOARD,
+    'foxglove_view': FOXGLOVE_VIEW,
 }
 
 #: the names in the ``/**`` section of a parameter file (shared by icm_controller, fake_base)

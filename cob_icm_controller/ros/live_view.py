@@ -35,7 +35,6 @@ from foxglove.messages import (
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
-from rcl_interfaces.msg import ParameterDescriptor
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
@@ -48,13 +47,12 @@ from ..core.frames import (
 from ..core.icm import icm_to_twist
 from ..core.scene import FAR, icm_point, keep_out_outlines
 from . import convert
-from .params import BASE, CONTROLLER, declare
+from .params import FOXGLOVE_VIEW, declare
 from .runtime import QOS, StartupError, parameter_list, run_main
 
 NODE_NAME = 'foxglove_view'
-DEFAULT_PORT = 8765
+DEFAULT_PORT = 8765       # the Foxglove app's default; the parameter table holds the same
 #: the keep-out ellipse's semi-axes are the controller's a and b
-_KEEP_OUT = tuple(spec for spec in CONTROLLER if spec.name in ('a', 'b'))
 
 
 def _stamp(ns: int) -> Timestamp:
@@ -87,11 +85,8 @@ class LiveViewNode(Node):
         super().__init__(node_name, context=context, namespace=namespace,
                          parameter_overrides=parameter_list(overrides, context),
                          **node_options)
-        values = declare(self, BASE + _KEEP_OUT)
-        port = self.declare_parameter('port', DEFAULT_PORT, ParameterDescriptor(
-            description='WebSocket port on 127.0.0.1 (0: any free port)', read_only=True)).value
-        if not isinstance(port, int) or not 0 <= port <= 65535:
-            raise StartupError(f'parameter port = {port!r} is out of range [0, 65535]')
+        values = declare(self, FOXGLOVE_VIEW)
+        port = int(values['port'])
         self.base = base_config(values)
         self.model = BaseModel(self.base)
         self.fox = foxglove.Context()

@@ -72,6 +72,7 @@ FAKE_BASE = parameters.FAKE_BASE
 SCENARIO_PLAYER = parameters.SCENARIO_PLAYER
 TELEOP_JOY = parameters.TELEOP_JOY
 TELEOP_KEYBOARD = parameters.TELEOP_KEYBOARD
+FOXGLOVE_VIEW = parameters.FOXGLOVE_VIEW
 
 
 # ---------------------------------------------------------------------- declaration

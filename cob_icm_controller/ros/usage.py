@@ -65,6 +65,15 @@ USAGE = {
         'u o m . to move, Shift to strafe, k or space to stop, Ctrl-C to quit); needs a '
         'terminal on stdin.',
         publishes=(('cmd_vel/joy', 'geometry_msgs/Twist'),)),
+    'foxglove_view': NodeUsage(
+        'Serves the running system live to the Foxglove app through a Foxglove SDK '
+        'WebSocket server on 127.0.0.1 (no ROS install needed on the viewing side): frame '
+        'transforms, the base, its wheels, the ICM and the singular regions, odometry and '
+        'the metrics over time. Layout: foxglove/cob3_layout.json in the package.',
+        subscribes=(('joint_states', 'sensor_msgs/JointState'), ('odom', 'nav_msgs/Odometry'),
+                    ('icm_state', 'geometry_msgs/Vector3Stamped'),
+                    ('icm_target', 'geometry_msgs/Vector3Stamped'),
+                    ('wheel_slip', 'std_msgs/Float64'))),
 }
 
 

@@ -138,3 +138,19 @@ def test_every_rclpy_init_of_the_command_layer_names_its_arguments():
                     and node.func.attr == 'init'
                     and isinstance(node.func.value, ast.Name) and node.func.value.id == 'rclpy'):
                 assert any(k.arg == 'args' for k in node.keywords), f'{path.name}:{node.lineno}'
+
+
+def test_a_defect_in_a_subcommand_is_one_line_not_a_traceback(monkeypatch, capsys):
+    """An exception no subcommand expected: one line naming it, status 70, no traceback."""
+    import cob_icm_controller.cli.sim as sim_module
+
+    def broken(args):
+        raise RuntimeError('the table\nis broken')
+
+    monkeypatch.setattr(sim_module, 'cmd_sim', broken)
+    monkeypatch.delenv('COB_ICM_TRACEBACK', raising=False)
+    from cob_icm_controller.cli import main
+    assert main(['sim', '--duration', '1']) == 70
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err
+    assert 'RuntimeError: the table is broken' in err
