@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -177,12 +179,26 @@ def test_signals_during_the_ramp_still_end_in_rest(watch, processes):
     assert list(ramp[-1].points[0].velocities) == [0.0] * 8
 
 
-@pytest.mark.parametrize('after', [0.1, 0.3, 0.6])
+@pytest.fixture(scope='module')
+def interpreter_start() -> float:
+    """Return how long this machine takes, now, to start Python and import the package.
+
+    Before that import a signal meets the interpreter itself, which no program can guard
+    (a KeyboardInterrupt in its site import); the package is safe from its first import on.
+    """
+    t0 = time.monotonic()
+    subprocess.run([sys.executable, '-c', 'import cob_icm_controller.ros'], check=True,
+                   capture_output=True, timeout=60)
+    return time.monotonic() - t0
+
+
+@pytest.mark.parametrize('after', [0.0, 0.2, 0.5])
 def test_a_signal_during_start_up_ends_the_node_without_a_traceback(domain, processes,
-                                                                    after):
+                                                                    interpreter_start, after):
     for exe in ('icm_controller', 'fake_base'):
         proc = processes(exe, *PARAMS)
-        time.sleep(after)          # the moment of the signal is the test's parameter
+        # the moment of the signal, after the package's first import, is the parameter
+        time.sleep(interpreter_start + after)
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20.0)
         text = output(proc)
