@@ -1,12 +1,13 @@
 """``replay --check``: recompute a recorded run's wheel_commands with the controller core.
 
 A bag recorded with icm_controller's ``cycle_inputs`` (every recording of the controller's
-topics: ``cob-icm demo``, ``cob-icm record -a``) holds, per cycle, what the core took in --
-the arbitrated target, the measured wheel states, the time since the last cycle and whether
-the core was reset from the measurement.  :func:`check_run` then re-runs the core on exactly
-those inputs and compares each command with the wheel_commands of the same stamp, so any run
-checks clean whatever its timing (real time, separate processes), and a difference names the
-first cycle and joint where it appears.
+topics: ``cob-icm demo``, ``cob-icm record -a``) holds, per cycle, what the core and the
+output guard took in -- the arbitrated target, the measured wheel states, whether the core
+was reset from the measurement, the guard's time step, whether the measurement was fresh
+for it and whether it held a previous command.  :func:`check_run` then re-runs the core and
+the guard on exactly those inputs and compares each command with the wheel_commands of the
+same stamp, so any run checks clean whatever its timing (real time, separate processes,
+stalls), and a difference names the first cycle and joint where it appears.
 
 A bag without ``cycle_inputs`` is recomputed as a closed loop instead: the recorded Twist
 commands fed through arbitration, the core and the wheel-module plant.  That matches only a
@@ -35,7 +36,10 @@ from .schema import BagError
 __all__ = ['CheckReport', 'check_run', 'replay_cycles', 'run_closed_loop']
 
 CYCLE_INPUTS = 'cycle_inputs'
+#: the entries after the joints in cycle_inputs: without, then with the output guard's
 _EXTRA = ('target_rho', 'target_phi', 'target_theta', 'elapsed')
+_EXTRA_GUARDED = _EXTRA + ('guard_elapsed', 'guard_measured', 'guard_previous',
+                           'guard_period', 'guard_lag', 'guard_corrected')
 
 DEFAULT_TOLERANCE = 1e-6
 
@@ -56,6 +60,7 @@ class CheckReport:
     notes: list[str] = field(default_factory=list)
     method: str = 'closed loop'              # or 'cycle inputs'
     first_difference: str = ''               # the first cycle and joint over the tolerance
+    guard_corrected: int = 0                 # cycles the recorded output guard corrected
 
     @property
     def max_difference(self) -> float:
@@ -97,7 +102,8 @@ class CheckReport:
                 'information': self.information, 'inputs': self.inputs,
                 'skipped_duplicates': self.skipped_duplicates,
                 'missing_cycles': self.missing_cycles, 'notes': self.notes,
-                'method': self.method, 'first_difference': self.first_difference}
+                'method': self.method, 'first_difference': self.first_difference,
+                'guard_corrected': self.guard_corrected}
 
 
 @dataclass
@@ -266,25 +272,34 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
 
 
 def _cycle_inputs(path: Any, topic: str, joints: list[str]) -> list[tuple] | None:
-    """Return (stamp ns, event, positions, velocities) per recorded cycle, None without any."""
+    """Return (stamp ns, event, positions, velocities, extras) per recorded cycle.
+
+    ``extras`` maps each entry after the joints (``target_rho`` ... ``guard_corrected``)
+    to its value.  None when the bag has no cycle inputs.
+    """
     from .reader import BagReader
     reader = BagReader(path, log_problems=False, log_warnings=False)  # said by load_run
     if not any(t.name == topic and t.type == 'sensor_msgs/msg/JointState'
                for t in reader.topic_info()):
         return None
-    names = tuple(joints) + _EXTRA
+    layouts = {tuple(joints) + extra: extra for extra in (_EXTRA, _EXTRA_GUARDED)}
+    n = len(joints)
     rows = []
     for _, _, log_ns, _, msg in reader.decoded([topic]):
-        if tuple(msg.name) != names:
+        names = tuple(msg.name)
+        extra = layouts.get(names)
+        if extra is None:
             raise BagError(f'{topic}: the message at {log_ns} ns names ({", ".join(msg.name)}), '
-                           f'not the configured base\'s joints and {", ".join(_EXTRA)}')
+                           f'not the configured base\'s joints and {", ".join(_EXTRA_GUARDED)}')
         if len(msg.position) != len(names) or len(msg.velocity) != len(names):
             raise BagError(f'{topic}: the message at {log_ns} ns has '
                            f'{len(msg.position)} positions and {len(msg.velocity)} velocities '
                            f'for {len(names)} names')
         stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-        rows.append((int(stamp), str(msg.header.frame_id),
-                     np.array(msg.position, dtype=float), np.array(msg.velocity, dtype=float)))
+        position = np.array(msg.position, dtype=float)
+        rows.append((int(stamp), str(msg.header.frame_id), position[:n],
+                     np.array(msg.velocity, dtype=float)[:n],
+                     dict(zip(extra, position[n:].tolist()))))
     rows.sort(key=lambda r: r[0])
     return rows
 
@@ -294,21 +309,45 @@ _FIELDS = (('position', 'positions', 'steer_angle', 'drive_angle'),
            ('acceleration', 'accelerations', 'steer_accel', 'drive_accel'))
 
 
+def _recorded_command(recorded: Any, j: int, n: int) -> Any:
+    """Return the recorded wheel_commands message ``j`` as a WheelCommand."""
+    from ..core.base import WheelCommand
+    parts = []
+    for what in ('position', 'velocity', 'acceleration'):
+        values = getattr(recorded, what)
+        row = np.zeros(2 * n) if values is None else np.array(values[j], dtype=float)
+        parts.append((row[:n], row[n:]))
+    (sa, da), (sr, dr), (sc, dc) = parts
+    return WheelCommand(sa, sr, sc, da, dr, dc)
+
+
 def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints: list[str],
                   tolerance: float) -> dict[str, Any]:
-    """Re-run the core on recorded cycle inputs; compare with the recorded wheel_commands.
+    """Re-run the core and the output guard on recorded cycle inputs; compare the commands.
+
+    Each cycle the core steps on the recorded target and measurement; the guard (built with
+    the recorded period and lag) then holds its command as the node's guard did: with the
+    recorded time since the previous command, the measurement only where it was recorded
+    as fresh, and the previous command only where the node's guard had one (this replay's
+    own previous result, or the recorded command before this cycle when the replay has
+    none yet).  Cycles recorded without the guard's inputs compare the core's command.
 
     Returns the max differences per field, the icm values per cycle, the compared cycles'
-    stamps, the first difference over the tolerance (text) and notes.
+    stamps, the first difference over the tolerance (text), notes and the cycles the
+    recorded guard corrected.
     """
     from ..core.base import WheelState
     from ..core.controllers import make_controller
+    from ..core.guard import OutputGuard
     s = settings
     n = s.base.n_wheels
     ctrl = make_controller(s.controller, s.model, s.controller_config, 1.0 / s.rate_hz)
+    guard: OutputGuard | None = None
     where: dict[int, int] = {}
     for index, stamp in enumerate(recorded.stamp_ns.tolist()):
         where.setdefault(int(stamp), index)          # a cycle's command comes first
+    order = np.argsort(recorded.stamp_ns, kind='stable')
+    sorted_stamps = recorded.stamp_ns[order]
     differences: dict[str, float] = {}
     for what, plural, _, _ in _FIELDS:
         if getattr(recorded, what) is not None:
@@ -316,12 +355,12 @@ def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints:
     notes: list[str] = []
     first = ''
     started = False
-    skipped = without_command = 0
+    skipped = without_command = unguarded = corrected = 0
     stamps: list[int] = []
     icm_state: list[Any] = []
     icm_target: list[Any] = []
     t0 = rows[0][0] if rows else 0
-    for k, (stamp, event, pos, vel) in enumerate(rows):
+    for k, (stamp, event, pos, vel, extra) in enumerate(rows):
         if event == 'rebuilt' and started:
             notes.append(f'the core was rebuilt by a parameter change at cycle {k} '
                          f'({(stamp - t0) * 1e-9:.3f} s): compared up to there')
@@ -334,8 +373,25 @@ def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints:
         if not started:
             skipped += 1
             continue
-        target = pos[2 * n:2 * n + 3].copy()
+        target = np.array([extra['target_rho'], extra['target_phi'], extra['target_theta']])
         cmd = ctrl.step(target, measured)
+        if 'guard_period' in extra:
+            period, lag = extra['guard_period'], extra['guard_lag']
+            if guard is None or guard.period != period or guard.lag != lag:
+                guard = OutputGuard(s.base, period, lag)
+            if not extra['guard_previous']:
+                guard.forget()
+            elif guard.previous is None:
+                # the node's guard went on from a command before this replay's first one
+                i = int(np.searchsorted(sorted_stamps, stamp)) - 1
+                if i >= 0:
+                    guard.previous = _recorded_command(recorded, int(order[i]), n)
+            elapsed = extra['guard_elapsed']
+            cmd = guard.apply(cmd, measured if extra['guard_measured'] else None,
+                              None if np.isnan(elapsed) else elapsed)
+            corrected += bool(extra['guard_corrected'])
+        else:
+            unguarded += 1
         j = where.get(stamp)
         if j is None:
             without_command += 1
@@ -362,10 +418,16 @@ def replay_cycles(rows: list[tuple], recorded: Any, settings: _Settings, joints:
                      '(the core state before it is unknown) left out')
     if without_command:
         notes.append(f'{without_command} cycles without a recorded wheel_commands of their stamp')
+    if unguarded:
+        notes.append(f'{unguarded} cycles recorded without the output guard\'s inputs: '
+                     'compared with the core\'s command')
+    if corrected:
+        notes.append(f'{corrected} cycles in which the output guard corrected the core\'s '
+                     'command (recomputed the same way)')
     return {'differences': differences, 'cycle_ns': np.array(stamps, dtype=np.int64),
             'icm_state': np.array(icm_state).reshape(-1, 3),
             'icm_target': np.array(icm_target).reshape(-1, 3), 'first': first,
-            'notes': notes}
+            'notes': notes, 'guard_corrected': corrected}
 
 
 def _series_difference(series: Any, cycle_ns: np.ndarray, values: np.ndarray) -> float | None:
@@ -414,7 +476,8 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
                            tolerance=float(tolerance), differences=replayed['differences'],
                            information=information, inputs={}, controller=settings.controller,
                            notes=replayed['notes'], method='cycle inputs',
-                           first_difference=replayed['first'])
+                           first_difference=replayed['first'],
+                           guard_corrected=replayed['guard_corrected'])
     try:
         result = run_closed_loop(run, settings)
     except (ValueError, FloatingPointError) as err:    # e.g. non-finite recorded states

@@ -144,7 +144,7 @@ def cmd_record(args: Any) -> int:
             from rclpy.executors import SingleThreadedExecutor
             # /tf and /tf_static from the recorded odom and joint_states (no tf2_msgs here)
             from ..core.base import BaseConfig
-            from .tf import LiveTf
+            from ..bag.tf import LiveTf
             live_tf = LiveTf(BaseConfig())
             recorder = Recorder(context, output, None if args.all else args.topics,
                                 compression=args.compression, use_sim_time=args.use_sim_time,

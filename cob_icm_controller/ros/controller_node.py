@@ -523,8 +523,8 @@ class IcmControllerNode(Node):
             icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
             target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
         self.target = target
-        cmd = self._guarded(self.cycle_log.step(self.controller, target, self.feedback.state(),
-                                                now_ns), now_ns)
+        cmd = self.cycle_log.step(self.controller, self.output_guard, target, self.feedback,
+                                  now_ns, self.last_command_stamp_ns)
         limited = self.controller.limited_target(target)
         if source is not None and source.unchecked:
             source.unchecked = False

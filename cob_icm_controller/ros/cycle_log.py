@@ -1,32 +1,47 @@
-"""``cycle_inputs``: what icm_controller's core took in, once per cycle, for ``replay --check``.
+"""``cycle_inputs``: what icm_controller's core and output guard took in, once per cycle.
 
-Each cycle the node steps its controller core through :meth:`CycleLog.step`, which
-publishes a sensor_msgs/JointState (the closest standard type: a custom message would need a
-rosidl build) holding the cycle's inputs:
+Each cycle the node computes its command through :meth:`CycleLog.step`: the controller
+core's step, then the output guard (:class:`~cob_icm_controller.core.guard.OutputGuard`),
+and publishes a sensor_msgs/JointState (the closest standard type: a custom message would
+need a rosidl build) holding the cycle's inputs:
 
 * ``header.stamp``: the cycle's clock reading, the stamp of that cycle's wheel_commands;
 * ``header.frame_id``: the cycle's event -- ``''``, ``'reseed'`` (the core was reset from the
-  measured wheel states before this step: at start-up, after a feedback loss) or
-  ``'rebuilt'`` (a parameter change replaced the core);
-* ``name``: the steer joints, the drive joints, then ``target_rho``, ``target_phi``,
-  ``target_theta``, ``elapsed``;
-* ``position``: the measured joint positions the core was given, then the target ICM
-  (m/s, rad, rad) after arbitration, then the time since the previous cycle (s; NaN at the
-  first);
-* ``velocity``: the measured joint velocities, then four zeros.
+  measured wheel states before this step: at start-up, after a feedback loss, a stall or a
+  clock jump) or ``'rebuilt'`` (a parameter change replaced the core);
+* ``name``: the steer joints, the drive joints, then :data:`EXTRA_NAMES`;
+* ``position``: the measured joint positions the core and the guard were given, then
 
-From these ``replay --check`` re-runs the core cycle by cycle and compares its commands with
-the recorded wheel_commands, whatever the timing of the run was.
+  - ``target_rho``, ``target_phi``, ``target_theta``: the target ICM after arbitration
+    (m/s, rad, rad);
+  - ``elapsed``: s since the previous cycle (NaN at the first);
+  - ``guard_elapsed``: s since the previously published command, the guard's time step
+    (NaN: none since the core was last re-seeded);
+  - ``guard_measured``: 1 when the measurement was fresh and bounded the command, 0 when
+    it was too old and only the previous command and the limits did;
+  - ``guard_previous``: 1 when the guard held the previous command, 0 when it had none
+    (start-up, after a re-seed that dropped it);
+  - ``guard_period``, ``guard_lag``: the guard's control period and measurement lag (s);
+  - ``guard_corrected``: 1 when the guard replaced some value of the core's command;
+
+* ``velocity``: the measured joint velocities, then zeros.
+
+From these ``replay --check`` re-runs the core and the guard cycle by cycle and compares the
+result with the recorded wheel_commands, whatever the timing of the run was: the two inputs
+that depend on the wall clock (how old the measurement was, the time between commands) are
+recorded as the guard saw them.
 """
 
 from __future__ import annotations
 
 import math
+import time
 from typing import Any, Sequence
 
 from sensor_msgs.msg import JointState
 
-from ..core.base import WheelCommand, WheelState
+from ..core.base import WheelCommand
+from ..core.guard import OutputGuard, fresh_within
 from .runtime import QOS
 
 __all__ = ['CycleLog', 'EXTRA_NAMES', 'REBUILT', 'RESEED', 'TOPIC']
@@ -35,11 +50,13 @@ TOPIC = 'cycle_inputs'
 RESEED = 'reseed'
 REBUILT = 'rebuilt'
 #: names of the entries after the joints
-EXTRA_NAMES = ('target_rho', 'target_phi', 'target_theta', 'elapsed')
+EXTRA_NAMES = ('target_rho', 'target_phi', 'target_theta', 'elapsed', 'guard_elapsed',
+               'guard_measured', 'guard_previous', 'guard_period', 'guard_lag',
+               'guard_corrected')
 
 
 class CycleLog:
-    """Step a controller core and publish what it was given on ``cycle_inputs``."""
+    """Step a controller core and the output guard; publish what they took on ``cycle_inputs``."""
 
     def __init__(self, node: Any, steer_joints: Sequence[str],
                  drive_joints: Sequence[str]) -> None:
@@ -47,16 +64,20 @@ class CycleLog:
         self.publisher = node.create_publisher(JointState, TOPIC, QOS)
         self._msg = JointState()
         self._msg.name = [*steer_joints, *drive_joints, *EXTRA_NAMES]
+        self._zeros = [0.0] * len(self._msg.name)
         self._controller: Any = None
         self._last: Any = None
         self._last_ns: int | None = None
 
-    def step(self, controller: Any, target: Any, measured: WheelState,
-             now_ns: int) -> WheelCommand:
-        """Return ``controller.step(target, measured)``; publish the cycle's inputs.
+    def step(self, controller: Any, guard: OutputGuard, target: Any, feedback: Any,
+             now_ns: int, last_command_ns: int | None) -> WheelCommand:
+        """Return the cycle's command: ``controller.step``, then ``guard.apply``; log both.
 
-        A reset shows as the core's last command no longer being the one this log saw it
-        return; a rebuilt core as another core object.
+        ``feedback``: the node's joint feedback (its ``state()`` is the measurement, its
+        ``wall_ns`` says when each joint was measured on the steady clock);
+        ``last_command_ns``: the stamp of the previously published command (None: none
+        since the core was re-seeded).  A reset shows as the core's last command no longer
+        being the one this log saw it return; a rebuilt core as another core object.
         """
         if controller is not self._controller:
             event = RESEED if self._controller is None else REBUILT
@@ -64,17 +85,29 @@ class CycleLog:
             event = RESEED
         else:
             event = ''
-        command = controller.step(target, measured)
+        measured = feedback.state()
+        raw = controller.step(target, measured)
         self._controller, self._last = controller, controller.last
+        guard_elapsed = None if last_command_ns is None else (now_ns - last_command_ns) * 1e-9
+        fresh = fresh_within(feedback.wall_ns, time.monotonic_ns(), guard.period)
+        had_previous = guard.previous is not None
+        corrected = guard.corrected
+        command = guard.apply(raw, measured if fresh else None, guard_elapsed)
         elapsed = math.nan if self._last_ns is None else (now_ns - self._last_ns) * 1e-9
         self._last_ns = now_ns
         if self.publisher.get_subscription_count():
             msg = self._msg
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(int(now_ns), 1_000_000_000)
             msg.header.frame_id = event
-            msg.position = [*measured.steer_angle.tolist(), *measured.drive_angle.tolist(),
-                            float(target[0]), float(target[1]), float(target[2]), elapsed]
-            msg.velocity = [*measured.steer_rate.tolist(), *measured.drive_rate.tolist(),
-                            0.0, 0.0, 0.0, 0.0]
+            msg.position = [
+                *measured.steer_angle.tolist(), *measured.drive_angle.tolist(),
+                float(target[0]), float(target[1]), float(target[2]), elapsed,
+                math.nan if guard_elapsed is None else guard_elapsed, float(fresh),
+                float(had_previous), guard.period, guard.lag,
+                float(guard.corrected != corrected)]
+            velocity = self._zeros[:]
+            n = 2 * len(measured.steer_rate)
+            velocity[:n] = [*measured.steer_rate.tolist(), *measured.drive_rate.tolist()]
+            msg.velocity = velocity
             self.publisher.publish(msg)
         return command

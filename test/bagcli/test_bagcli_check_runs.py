@@ -1,8 +1,8 @@
 """replay --check on runs that were not lockstep: a real-time demo, separate processes.
 
-The controller records what its core took in each cycle (``cycle_inputs``); the check
-re-runs the core on those inputs, so timing does not matter, and a changed command is
-named by its cycle and joint.
+The controller records what its core and its output guard took in each cycle
+(``cycle_inputs``); the check re-runs both on those inputs, so timing does not matter, and a
+changed command is named by its cycle and joint.
 """
 
 from __future__ import annotations
@@ -45,12 +45,66 @@ def realtime_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_realtime_demo_checks_clean(realtime_bag: Path) -> None:
-    """Every recorded cycle is recomputed exactly from its recorded inputs."""
+    """Every recorded cycle is recomputed exactly from its recorded inputs, guard included."""
     report = check_run(realtime_bag)
     assert report.method == 'cycle inputs'
     assert report.cycles >= 50
     assert report.ok, report.lines()
     assert report.max_difference == 0.0
+    assert not any('without the output guard' in note for note in report.notes), report.notes
+
+
+def test_realtime_demo_with_a_changed_command_mismatches(realtime_bag: Path,
+                                                         tmp_path: Path) -> None:
+    """One recorded wheel_commands value changed: MISMATCH naming its cycle and joint."""
+    changed = tmp_path / 'changed'
+    cycle = _change_command(realtime_bag, changed, 25, 'positions', 1, 1e-4)
+    bad = check_run(changed)
+    assert not bad.ok
+    assert abs(bad.differences['steer positions'] - 1e-4) < 1e-9
+    assert bad.first_difference.startswith(f'cycle {cycle} at ')
+    assert 'steer position of bl_caster_rotation_joint' in bad.first_difference
+
+
+def test_the_check_reads_the_names_the_controller_records() -> None:
+    """bag.check cannot import the ros layer: the two lists of cycle_inputs names agree."""
+    from cob_icm_controller.bag import check
+    from cob_icm_controller.ros import cycle_log
+    assert check._EXTRA_GUARDED == cycle_log.EXTRA_NAMES
+
+
+def _change_command(bag: Path, out: Path, number: int, field: str, joint: int,
+                    delta: float) -> int:
+    """Copy ``bag`` to ``out`` with wheel_commands message ``number`` (from 1) changed.
+
+    Every other message keeps its bytes.  Returns the cycle (index among the recorded
+    cycle_inputs, by stamp) of the changed command.
+    """
+    from rclpy.serialization import deserialize_message, serialize_message
+    from trajectory_msgs.msg import JointTrajectory
+    reader = BagReader(bag)
+    changed_stamp = None
+    cycle_stamps = []
+    with BagWriter(out) as writer:
+        for info in reader.topic_info():
+            writer.add_topic(info.name, info.type)
+        commands = 0
+        for topic, _, log_ns, publish_ns, data in reader.messages():
+            if topic == '/wheel_commands':
+                commands += 1
+                if commands == number:
+                    msg = deserialize_message(data, JointTrajectory)
+                    values = list(getattr(msg.points[0], field))
+                    values[joint] += delta
+                    setattr(msg.points[0], field, values)
+                    data = serialize_message(msg)
+                    changed_stamp = msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
+            elif topic == '/cycle_inputs':
+                cycle_stamps.append(int.from_bytes(data[4:8], 'little') * 10**9
+                                    + int.from_bytes(data[8:12], 'little'))
+            writer.write(topic, data, log_ns, publish_ns)
+    assert changed_stamp is not None
+    return sorted(cycle_stamps).index(changed_stamp)
 
 
 @pytest.mark.multiprocess
@@ -58,9 +112,11 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
                                        ) -> None:
     """icm_controller, fake_base, scenario_player and `cob-icm record -a`, four processes.
 
-    fake_base is stopped (SIGSTOP) long enough for the controller to lose its feedback and,
-    when it goes on, to restart from the measured wheel states: a reset in mid-run, from a
-    state no model of the base predicts.
+    fake_base is stopped (SIGSTOP) long enough for the controller to lose its feedback (the
+    output guard goes on without a fresh measurement) and, when it goes on, to restart from
+    the measured wheel states; then icm_controller itself is stopped until the base's
+    watchdog has braked the wheels, and restarts from them (the guard without a previous
+    command).  Resets in mid-run, from states no model of the base predicts.
     """
     domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # for the probe below
@@ -78,13 +134,13 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
 
     probe = _Probe(domain)
     try:
-        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '9')
-        start('icm_controller', '--ros-args', '--params-file', CONFIG)
+        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '11')
+        controller = start('icm_controller', '--ros-args', '--params-file', CONFIG)
         # the controller's first cycle (its reset from the measured wheels) comes with the
         # base's first joint_states: the base starts once the recorder takes every topic
         assert probe.wait(probe.recorder_ready, 20.0), _log(recorder)
         base = start('fake_base', '--ros-args', '--params-file', CONFIG)
-        start('scenario_player', '--ros-args', '-p', 'scenario:=fig8', '-p', 'duration:=5.0')
+        start('scenario_player', '--ros-args', '-p', 'scenario:=fig8', '-p', 'duration:=7.0')
         assert probe.wait(lambda: probe.commands >= 30, 20.0), _log(base)
         base.send_signal(signal.SIGSTOP)                 # no joint_states for 1 s (20 cycles)
         stopped_at = probe.commands
@@ -92,6 +148,13 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
             assert probe.wait(lambda: probe.commands >= stopped_at + 20, 10.0)
         finally:
             base.send_signal(signal.SIGCONT)
+        resumed_at = probe.commands
+        assert probe.wait(lambda: probe.commands >= resumed_at + 10 and probe.moving(), 10.0)
+        controller.send_signal(signal.SIGSTOP)           # no commands: the watchdog brakes
+        try:
+            assert probe.wait(lambda: not probe.moving(), 10.0), _log(base)
+        finally:
+            controller.send_signal(signal.SIGCONT)
         recorder.wait(timeout=60)
         assert recorder.returncode == 0, _log(recorder)
     finally:
@@ -106,36 +169,27 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
                 proc.kill()
                 proc.wait()
             proc.log.close()                             # type: ignore[attr-defined]
-    events = [msg.header.frame_id for topic, _, _, _, msg in BagReader(bag).decoded(
-        '/cycle_inputs')]
-    assert events.count('reseed') == 2, events           # start-up, feedback back
+    names = None
+    rows = []
+    for _, _, _, _, msg in BagReader(bag).decoded('/cycle_inputs'):
+        names = list(msg.name)
+        rows.append((msg.header.frame_id, dict(zip(names, msg.position))))
+    events = [event for event, _ in rows]
+    # start-up, feedback back, the controller's restart after its stop
+    assert events.count('reseed') == 3, events
+    started_at = events.index('reseed')
+    assert any(not r['guard_measured'] for _, r in rows[started_at:]), 'no stale measurement'
+    assert any(not r['guard_previous'] for _, r in rows[started_at + 1:]), 'never forgotten'
     report = check_run(bag)
     assert report.method == 'cycle inputs'
     assert report.cycles >= 50, report.lines()
     assert report.ok, report.lines()
+    assert report.guard_corrected == sum(bool(r['guard_corrected']) for _, r in
+                                         rows[started_at:])
 
     # one recorded command changed: the check names its cycle and joint
     changed = tmp_path / 'changed'
-    reader = BagReader(bag)
-    stamps = []
-    with BagWriter(changed) as writer:
-        for info in reader.topic_info():
-            writer.add_topic(info.name, info.type)
-        commands = 0
-        for topic, _, log_ns, publish_ns, msg in reader.decoded():
-            if topic == '/wheel_commands':
-                commands += 1
-                if commands == 30:
-                    velocities = list(msg.points[0].velocities)
-                    velocities[5] += 1e-3
-                    msg.points[0].velocities = velocities
-                    stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
-            if topic == '/cycle_inputs':
-                stamps.append(('cycle', msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec))
-            writer.write(topic, msg, log_ns, publish_ns)
-    changed_stamp = next(s for s in stamps if isinstance(s, int))
-    cycle_stamps = [s[1] for s in stamps if isinstance(s, tuple)]
-    cycle = sorted(cycle_stamps).index(changed_stamp)
+    cycle = _change_command(bag, changed, 30, 'velocities', 5, 1e-3)
     bad = check_run(changed)
     assert not bad.ok
     assert abs(bad.differences['drive velocities'] - 1e-3) < 1e-9
@@ -160,13 +214,23 @@ class _Probe:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('check_runs_probe', context=self.context,
                                       start_parameter_services=False)
+        from sensor_msgs.msg import JointState
         self.commands = 0
+        self.drive_rates: list[float] = []
         self.node.create_subscription(JointTrajectory, '/wheel_commands', self._count, QOS)
+        self.node.create_subscription(JointState, '/joint_states', self._joints, QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def _count(self, _msg: object) -> None:
         self.commands += 1
+
+    def _joints(self, msg) -> None:
+        self.drive_rates = [v for name, v in zip(msg.name, msg.velocity) if 'wheel' in name]
+
+    def moving(self) -> bool:
+        """Return whether the latest joint_states has a wheel turning (over 0.1 rad/s)."""
+        return any(abs(v) > 0.1 for v in self.drive_rates)
 
     def recorder_ready(self) -> bool:
         """Return whether every topic icm_controller publishes has a second subscriber."""
