@@ -223,7 +223,8 @@ def cmd_replay(args: Any) -> int:
         return _replay_check(args)
     from ..bag.player import Player
     from ..bag.reader import BagReader
-    BagReader(args.bag)         # a bad file fails before ROS starts
+    # a bad file fails before ROS starts; what it has to say the player's reader says
+    BagReader(args.bag, log_warnings=False, log_problems=False)
     stop = _StopSignals()
     executor = None
     player = None
@@ -363,6 +364,8 @@ def format_info(data: dict[str, Any]) -> str:
         lines.append(f"Compression:       {data['compression']} (chunks)")
     for problem in data.get('problems', []):
         lines.append(f'Warning:           {problem} (read up to the damage)')
+    for warning in data.get('warnings', []):
+        lines.append(f'Warning:           {warning}')
     return '\n'.join(lines)
 
 

@@ -134,7 +134,7 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
 
     probe = _Probe(domain)
     try:
-        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '11')
+        recorder = start('cob-icm', 'record', '-a', '-o', str(bag), '--duration', '60')
         controller = start('icm_controller', '--ros-args', '--params-file', CONFIG)
         # the controller's first cycle (its reset from the measured wheels) comes with the
         # base's first joint_states: the base starts once the recorder takes every topic
@@ -155,7 +155,10 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
             assert probe.wait(lambda: not probe.moving(), 10.0), _log(base)
         finally:
             controller.send_signal(signal.SIGCONT)
-        recorder.wait(timeout=60)
+        restarted_at = probe.commands
+        assert probe.wait(lambda: probe.commands >= restarted_at + 20, 10.0), _log(controller)
+        recorder.send_signal(signal.SIGINT)              # the recording ends after the restart
+        recorder.wait(timeout=30)
         assert recorder.returncode == 0, _log(recorder)
     finally:
         probe.close()

@@ -119,3 +119,25 @@ def test_warning_reaches_stderr_of_a_real_process(bags: dict[str, Path]) -> None
     lines = result.stderr.splitlines()
     assert len(lines) == 1 and lines[0].startswith('warning: '), result.stderr
     assert 'metadata.yaml' in lines[0] and 'Files:' in result.stdout
+
+
+def test_info_lists_the_warnings_in_its_report(bags: dict[str, Path], capsys, caplog) -> None:
+    """The warning said on stderr is also a line of the printed report (and of --json)."""
+    caplog.clear()
+    with caplog.at_level(logging.WARNING, logger='cob_icm_controller.bag'):
+        assert main(['info', str(bags['bad yaml'])]) == 0
+    report = [line for line in capsys.readouterr().out.splitlines()
+              if line.startswith('Warning:')]
+    assert len(report) == 1 and 'metadata.yaml is unreadable' in report[0], report
+    assert main(['info', str(bags['good'])]) == 0
+    assert 'Warning:' not in capsys.readouterr().out
+
+
+def test_replay_says_each_warning_once(bags: dict[str, Path]) -> None:
+    """replay reads the bag twice (a check before ROS starts, then the player): one line."""
+    result = run_commands(['replay', str(bags['bad yaml']), '--rate', '20', '--delay', '0'],
+                          env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), timeout=60)
+    assert result.returncode == 0, result.stderr
+    warnings = [line for line in result.stderr.splitlines() if line.startswith('warning: ')]
+    assert len(warnings) == 1 and 'metadata.yaml' in warnings[0], result.stderr
+    assert 'published ' in result.stdout
