@@ -38,6 +38,7 @@ __all__ = [
     'padding',
     'plan',
     'read_joint_state',
+    'read_stamp',
     'serialize',
     'type_description',
     'type_hash',
@@ -498,6 +499,23 @@ def encode(message_type: Any, values: Any) -> bytes:
     encoder = _Encoder()
     encoder.fields(plan(_type_name(message_type)), values, '')
     return bytes(encoder.out)
+
+
+# ------------------------------------------------------------------ std_msgs/Header
+_STAMP = struct.Struct('<iI')
+
+
+def read_stamp(raw: bytes) -> int | None:
+    """Return ``header.stamp`` (ns) of little-endian CDR bytes of a stamped message.
+
+    A message that starts with a std_msgs/Header holds its stamp (int32 sec, uint32
+    nanosec) right after the encapsulation header.  None for another byte order or bytes
+    too short to hold one.
+    """
+    if len(raw) < 12 or raw[:4] != HEADER_LE:
+        return None
+    sec, nanosec = _STAMP.unpack_from(raw, 4)
+    return sec * 1_000_000_000 + nanosec
 
 
 # -------------------------------------------------------------- sensor_msgs/JointState

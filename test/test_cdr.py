@@ -178,3 +178,15 @@ def test_tf_bag_reads_in_rosbags(tmp_path: Path) -> None:
         assert second.transform.rotation.w == pytest.approx(math.cos(0.1 * (k + 10)))
         assert cdr.decode('tf2_msgs/msg/TFMessage', store.serialize_cdr(
             message, 'tf2_msgs/msg/TFMessage'))['transforms'][0]['child_frame_id'] == f'link_{k}'
+
+
+def test_read_stamp_of_a_stamped_message() -> None:
+    """header.stamp straight after the encapsulation: rclpy's bytes; other bytes give None."""
+    from geometry_msgs.msg import Vector3Stamped
+    msg = Vector3Stamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 1_700_000_000, 999_999_999
+    msg.header.frame_id = 'odom'
+    raw = _rclpy_bytes(msg)
+    assert cdr.read_stamp(raw) == 1_700_000_000 * 10**9 + 999_999_999
+    assert cdr.read_stamp(raw[:11]) is None
+    assert cdr.read_stamp(b'\x00\x00\x00\x00' + raw[4:]) is None     # big-endian header

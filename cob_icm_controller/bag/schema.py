@@ -151,9 +151,6 @@ def definition_and_encoding(type_name: str) -> tuple[str, str]:
     try:
         return _full_text(root, 'IDL'), 'ros2idl'
     except _NotFound as err:
-        if root == 'tf2_msgs/msg/TFMessage':        # not in the PyPI wheels: our own text
-            from .tf import tf_definition
-            return tf_definition(), 'ros2msg'
         raise BagError(
             f"no definition found for message type '{root}' (missing {err.args[0]})") from None
 

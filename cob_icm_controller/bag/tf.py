@@ -1,9 +1,10 @@
-"""tf2_msgs/msg/TFMessage for bags, where rclpy lacks the type: CDR bytes, schema, type hash.
+"""tf2_msgs/msg/TFMessage for bags, where rclpy lacks the type: the message from transforms.
 
 The PyPI ROS wheels carry no tf2_msgs, so neither its Python class nor its .msg file is
-there; this module writes the message's CDR by hand (one small, fixed layout: a sequence
-of geometry_msgs/TransformStamped) and gives the schema text rosbag2 writes for it (the
-type's .msg, then its dependencies as for any other type) and its RIHS01 hash.
+there.  The package's CDR module knows the type (its one-line .msg is embedded there, its
+dependencies are installed), so it serializes the message, gives its schema text as for any
+other type and computes its RIHS01 hash; this module only turns transforms into the
+message's values.
 
 :class:`TfRecorder` turns the run's own topics into transforms as a bag records them:
 one ``/tf`` message per nav_msgs/Odometry on ``odom`` (``odom -> base_link`` and the steering
@@ -13,56 +14,24 @@ states' fivefold one, keeps long bags small), the fixed links once on ``/tf_stat
 
 from __future__ import annotations
 
-import struct
 from typing import Iterable, Sequence
 
+from .. import cdr
 from ..core.base import BaseConfig
 from ..core.frames import Transform, fixed_transforms, joint_transforms
 
 TF_TYPE = 'tf2_msgs/msg/TFMessage'
 
-#: tf2_msgs/msg/TFMessage.msg as Jazzy ships it
-TF_MESSAGE_MSG = 'geometry_msgs/TransformStamped[] transforms\n'
-
-#: RIHS01 hash of tf2_msgs/msg/TFMessage (derived from geometry_msgs/TransformStamped's
-#: type description in a test, the way rosidl hashes every type)
-TF_MESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
-
-_DELIMITER = '=' * 80 + '\n'
-
-
-def tf_definition() -> str:
-    """Return the schema text of tf2_msgs/msg/TFMessage as rosbag2 writes it."""
-    from .schema import message_definition
-    return (TF_MESSAGE_MSG + '\n' + _DELIMITER + 'MSG: geometry_msgs/TransformStamped\n'
-            + message_definition('geometry_msgs/msg/TransformStamped'))
-
-
-def _string(out: bytearray, text: str) -> None:
-    _align(out, 4)
-    data = text.encode('utf-8') + b'\x00'
-    out += struct.pack('<I', len(data)) + data
-
-
-def _align(out: bytearray, n: int) -> None:
-    # offsets count from the end of the 4-byte encapsulation header
-    pad = (-(len(out) - 4)) % n
-    out += b'\x00' * pad
-
 
 def tf_message_cdr(stamp_ns: int, transforms: Sequence[Transform]) -> bytes:
     """Return the CDR bytes (little endian) of a TFMessage, every transform at ``stamp_ns``."""
     sec, nanosec = divmod(int(stamp_ns), 1_000_000_000)
-    out = bytearray(b'\x00\x01\x00\x00')
-    out += struct.pack('<I', len(transforms))
-    for parent, child, xyz, quat in transforms:
-        _align(out, 4)
-        out += struct.pack('<iI', sec, nanosec)
-        _string(out, parent)
-        _string(out, child)
-        _align(out, 8)
-        out += struct.pack('<7d', *(float(v) for v in xyz), *(float(v) for v in quat))
-    return bytes(out)
+    stamp = {'sec': sec, 'nanosec': nanosec}
+    return cdr.encode(TF_TYPE, {'transforms': [
+        {'header': {'stamp': stamp, 'frame_id': parent}, 'child_frame_id': child,
+         'transform': {'translation': dict(zip('xyz', map(float, xyz))),
+                       'rotation': dict(zip('xyzw', map(float, quat)))}}
+        for parent, child, xyz, quat in transforms]})
 
 
 class TfRecorder:

@@ -13,12 +13,11 @@ transforms from ``odom`` and ``joint_states`` (:mod:`cob_icm_controller.bag.tf`)
 
 from __future__ import annotations
 
-import struct
-
 from geometry_msgs.msg import TransformStamped
 from nav_msgs.msg import Odometry
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
+from .. import cdr
 from ..core.base import BaseConfig, BaseModel
 from ..core.frames import (
     BASE_FRAME, ODOM_FRAME, fixed_transforms, joint_transforms, odom_transform)
@@ -30,7 +29,6 @@ try:                                     # a Jazzy install; not in the PyPI whee
 except ImportError:                      # pragma: no cover - depends on the install
     TFMessage = None
 
-_STAMP = struct.Struct('<iI')
 #: /tf_static as tf2_ros's static broadcaster offers it
 STATIC_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -38,11 +36,8 @@ STATIC_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 
 def header_stamp_ns(raw: bytes) -> int | None:
     """Return the header stamp (ns) of a serialized stamped message, None if unreadable/zero."""
-    if len(raw) < 12 or raw[1] != 1:       # little-endian plain CDR only
-        return None
-    sec, nanosec = _STAMP.unpack_from(raw, 4)
-    ns = sec * 1_000_000_000 + nanosec
-    return ns if ns > 0 else None
+    ns = cdr.read_stamp(raw)
+    return ns if ns is not None and ns > 0 else None
 
 
 def transform_msgs(transforms, stamp_ns: int) -> list:

@@ -9,14 +9,18 @@ import sys
 import numpy as np
 import pytest
 
+from cob_icm_controller import cdr
 from cob_icm_controller.bag.schema import definition_and_encoding, type_hash
-from cob_icm_controller.bag.tf import (
-    TF_MESSAGE_HASH, TF_MESSAGE_MSG, TF_TYPE, TfRecorder, tf_message_cdr)
+from cob_icm_controller.bag.tf import TF_TYPE, TfRecorder, tf_message_cdr
 from cob_icm_controller.bag.writer import BagWriter
 from cob_icm_controller.core.base import BaseConfig
 from cob_icm_controller.core.frames import joint_transforms
 
 SHARE = Path(sys.prefix) / 'share'
+#: tf2_msgs/msg/TFMessage's RIHS01 hash, as rosidl computes it for the Jazzy package
+TF_MESSAGE_HASH = 'RIHS01_e369d0f05a23ae52508854b66f6aa0437f3449d652e8cbf22d5abe85d020f087'
+#: tf2_msgs/msg/TFMessage.msg as Jazzy ships it
+TF_MESSAGE_MSG = 'geometry_msgs/TransformStamped[] transforms\n'
 
 
 def rihs01(description: dict) -> str:
@@ -44,12 +48,13 @@ def test_tf_message_hash_is_derived_from_transform_stamped() -> None:
             'type_id': 145, 'capacity': 0, 'string_capacity': 0,   # unbounded sequence
             'nested_type_name': 'geometry_msgs/msg/TransformStamped'},
         'default_value': ''}]}, 'referenced_type_descriptions': refs}
-    assert rihs01(tf) == TF_MESSAGE_HASH == type_hash(TF_TYPE)
+    assert rihs01(tf) == TF_MESSAGE_HASH == type_hash(TF_TYPE) == cdr.type_hash(TF_TYPE)
 
 
 def test_schema_text_is_built_like_any_other() -> None:
     text, encoding = definition_and_encoding(TF_TYPE)
     assert encoding == 'ros2msg'
+    assert cdr.EMBEDDED_MSG[TF_TYPE] == TF_MESSAGE_MSG
     assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80 + '\nMSG: geometry_msgs/TransformStamped\n')
     ts, _ = definition_and_encoding('geometry_msgs/msg/TransformStamped')
     assert text.endswith(ts)
@@ -115,6 +120,27 @@ def test_cdr_alignment_for_any_frame_name_lengths(frames) -> None:
     assert [t.child_frame_id for t in msg.transforms] == [frames[1] * (k + 1) for k in range(3)]
     assert [t.transform.translation.x for t in msg.transforms] == [0.0, 1.0, 2.0]
     assert msg.transforms[2].header.stamp.nanosec == 1
+
+
+@pytest.mark.parametrize('frames', [('a', 'bc'), ('odom', 'base_link'), ('', 'xyz1234')])
+def test_tf_bytes_are_the_bytes_rosbags_writes(frames) -> None:
+    """The same message serialized by rosbags: the same bytes, padding and length."""
+    from rosbags.typesys import Stores, get_typestore
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = store.types
+    transforms = [(frames[0], frames[1] * (k + 1), (k, 2.5, -3.0), (0.1, 0.2, 0.3, 0.9))
+                  for k in range(3)]
+    sec, nanosec = 7, 1
+    msg = types[TF_TYPE](transforms=[types['geometry_msgs/msg/TransformStamped'](
+        header=types['std_msgs/msg/Header'](
+            stamp=types['builtin_interfaces/msg/Time'](sec=sec, nanosec=nanosec),
+            frame_id=parent),
+        child_frame_id=child,
+        transform=types['geometry_msgs/msg/Transform'](
+            translation=types['geometry_msgs/msg/Vector3'](*map(float, xyz)),
+            rotation=types['geometry_msgs/msg/Quaternion'](*quat)))
+        for parent, child, xyz, quat in transforms])
+    assert tf_message_cdr(7_000_000_001, transforms) == bytes(store.serialize_cdr(msg, TF_TYPE))
 
 
 def test_tf_message_hash_agrees_with_rosbags() -> None:
