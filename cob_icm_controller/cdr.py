@@ -434,47 +434,68 @@ class _Encoder:
 
     def align(self, size: int) -> None:
         """Zero-pad to the alignment of a value of ``size`` bytes."""
-        self.out += bytes(padding(len(self.out), size))
+        gap = padding(len(self.out), size)
+        if gap:
+            self.out += bytes(gap)
 
-    def fields(self, fields: Sequence[Field], values: Any, path: str) -> None:
+    def fields(self, fields: Sequence[Field], values: Any, path: tuple[Any, ...]) -> None:
         """Write a struct's fields from a mapping (or an object's attributes)."""
+        if type(values) is dict or isinstance(values, Mapping):
+            get = values.get
+        else:
+            def get(name: str, default: Any) -> Any:
+                return getattr(values, name, default)
         for item in fields:
-            if isinstance(values, Mapping):
-                value = values.get(item.name, _MISSING)
-            else:
-                value = getattr(values, item.name, _MISSING)
+            value = get(item.name, _MISSING)
             if value is _MISSING:
                 value = _default(item)
-            self.field(item, value, f'{path}.{item.name}' if path else item.name)
+            self.field(item, value, path + (item.name,))
 
-    def field(self, item: Field, value: Any, path: str) -> None:
-        """Write one field."""
+    def field(self, item: Field, value: Any, path: tuple[Any, ...]) -> None:
+        """Write one field (``path`` names it in an error)."""
         if item.sequence or item.array:
             items = list(value)
             if item.array and len(items) != item.array:
-                raise CdrError(f'{path} needs {item.array} values, not {len(items)}')
+                raise CdrError(f'{_path(path)} needs {item.array} values, not {len(items)}')
             if item.sequence:
                 self.align(4)
-                self.out += struct.pack('<I', len(items))
+                self.out += _U32_PACK(len(items))
         else:
             items = [value]
         if item.kind == 'primitive':
             if items:
                 self.align(item.size)
             try:
-                self.out += struct.pack(f'<{len(items)}{item.format}', *items)
+                self.out += _packer(len(items), item.format)(*items)
             except struct.error as err:
-                raise CdrError(f'{path}: {err}') from None
+                raise CdrError(f'{_path(path)}: {err}') from None
         elif item.kind == 'string':
             for text in items:
                 raw = str(text).encode('utf-8')
                 if b'\0' in raw:
-                    raise CdrError(f'{path}: a string cannot hold NUL')
+                    raise CdrError(f'{_path(path)}: a string cannot hold NUL')
                 self.align(4)
-                self.out += struct.pack('<I', len(raw) + 1) + raw + b'\0'
+                self.out += _U32_PACK(len(raw) + 1) + raw + b'\0'
         else:
             for k, element in enumerate(items):
-                self.fields(item.nested, element, f'{path}[{k}]' if item.sequence else path)
+                self.fields(item.nested, element, path + (k,) if item.sequence else path)
+
+
+_U32_PACK = struct.Struct('<I').pack
+
+
+@functools.lru_cache(maxsize=256)
+def _packer(count: int, fmt: str) -> Any:
+    """Return the pack function of ``count`` little-endian values of struct format ``fmt``."""
+    return struct.Struct(f'<{count}{fmt}').pack
+
+
+def _path(path: tuple[Any, ...]) -> str:
+    """Return a field path as text: ``transforms[2].header.frame_id``."""
+    text = ''
+    for part in path:
+        text += f'[{part}]' if isinstance(part, int) else (f'.{part}' if text else part)
+    return text
 
 
 _MISSING = object()
@@ -497,7 +518,7 @@ def encode(message_type: Any, values: Any) -> bytes:
     range (a CdrError otherwise).
     """
     encoder = _Encoder()
-    encoder.fields(plan(_type_name(message_type)), values, '')
+    encoder.fields(plan(_type_name(message_type)), values, ())
     return bytes(encoder.out)
 
 
