@@ -35,10 +35,7 @@ ROS_PACKAGES = ('rclpy', 'rcl_interfaces', 'builtin_interfaces', 'std_msgs', 'ge
 
 #: Imports that break the rules today, each with the reason; the work that removes one
 #: also removes its line here (the test fails on a line that no longer matches anything).
-ALLOWED = {
-    # the demo writes its figures itself; the command layer will draw them.
-    ('cob_icm_controller.ros.demo', 'cob_icm_controller.plots'),
-}
+ALLOWED: set[tuple[str, str]] = set()
 
 
 def _module_name(path: Path) -> str:

@@ -85,17 +85,24 @@ def _json_default(value):
     raise TypeError(f'not JSON serialisable: {value!r}')
 
 
-def print_json(obj) -> None:
-    """Print one JSON document on stdout (NaN and inf become null)."""
+def json_text(obj, indent: int | None = None) -> str:
+    """Return one JSON document (numpy scalars as numbers, NaN and inf as null)."""
     def clean(v):
-        if isinstance(v, float) and not math.isfinite(v):
-            return None
         if isinstance(v, dict):
             return {k: clean(x) for k, x in v.items()}
         if isinstance(v, (list, tuple)):
             return [clean(x) for x in v]
+        if hasattr(v, 'item'):
+            v = v.item()
+        if isinstance(v, float) and not math.isfinite(v):
+            return None
         return v
-    print(json.dumps(clean(obj), default=_json_default), flush=True)
+    return json.dumps(clean(obj), default=_json_default, indent=indent)
+
+
+def print_json(obj) -> None:
+    """Print one JSON document on stdout (NaN and inf become null)."""
+    print(json_text(obj), flush=True)
 
 
 METRIC_ORDER = ('controller', 'scenario', 'seed', 'sim_time', 'wall_time', 'cycles',

@@ -3,9 +3,10 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import sys
 
-from .common import CliError, duration, format_metrics, natural, port, print_json
+from .common import CliError, duration, format_metrics, json_text, natural, port, print_json
 
 ORDER = 20
 
@@ -38,6 +39,7 @@ def cmd_demo(args) -> int:
                           config=args.config, progress=True, foxglove=args.foxglove)
     except DemoError as exc:
         raise CliError(str(exc)) from None
+    figures = draw_figures(result)
     out = sys.stderr if args.json else sys.stdout
     m = result.metrics
     mode = 'simulated time, lockstep' if args.fast else 'real time'
@@ -49,8 +51,8 @@ def cmd_demo(args) -> int:
         print(f'bag: {result.bag} ({result.messages} messages)', file=out)
     else:
         print('bag: not written (cob_icm_controller.bag.writer is not available)', file=out)
-    if result.figures:
-        print(f'figures: {result.figures[0].parent}/ ({len(result.figures)} PNG)', file=out)
+    if figures:
+        print(f'figures: {figures[0].parent}/ ({len(figures)} PNG)', file=out)
     for line in result.shortfalls:
         print(f'  shortfall: {line}', file=out)
     out.flush()
@@ -59,6 +61,21 @@ def cmd_demo(args) -> int:
     for line in result.shortfalls:
         print(f'cob-icm demo: warning: {line}', file=sys.stderr, flush=True)
     return EXIT_DATA_LOST if result.lost else 0
+
+
+def draw_figures(result) -> list[Path]:
+    """Draw a finished demo's figures from its arrays; write its metrics beside them.
+
+    Returns the PNG files, in ``result.figure_dir`` with ``metrics.json``.
+    """
+    from ..plots import actual_icm, plot_run
+    run, model = result.run, result.model
+    actual = actual_icm(model, run.steer_angle, run.steer_rate, run.drive_rate)
+    figures = plot_run(result.figure_dir, model, result.gains, t=run.t, target=run.target,
+                       icm=run.icm, steer_rate_cmd=run.steer_rate_cmd, actual=actual,
+                       title=result.title)
+    (result.figure_dir / 'metrics.json').write_text(json_text(result.metrics, indent=1) + '\n')
+    return figures
 
 
 def register(sub) -> None:

@@ -11,7 +11,8 @@ The recorder subscribes to every topic of the run, writes each message into a ro
 metrics need: the commanded rates from ``wheel_commands``, the actual wheel states from
 ``joint_states``, the tracked targets from ``icm_target`` and the controlled ICM from
 ``icm_state``.  The metrics are computed from those topics with ``core.metrics``; the
-figures (``plots.plot_run``) go to ``<out>/<run-name>/figures/``.
+result carries the run's arrays and what the figures need, and the command layer draws them
+into ``<out>/<run-name>/figures/`` (this module draws nothing).
 
 What the recorder keeps goes, row by row, into unnamed temporary files (:class:`Spill`), not
 into the process's memory, so that a long run (the 2-hour soak) does not grow with its
@@ -31,13 +32,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 import datetime
-import json
 from pathlib import Path
 import struct
 import sys
 import tempfile
 import time
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 import rclpy
@@ -322,23 +322,27 @@ def run_metrics(model: BaseModel, run: TopicRun) -> dict:
 # ---------------------------------------------------------------------------- run
 @dataclass
 class DemoResult:
-    """A finished demo: metrics, the arrays they came from, where bag and figures went.
+    """A finished demo: metrics, the arrays they came from, where the bag went.
 
     ``published`` and ``recorded`` are the messages per recorded topic that the run's nodes
     published (counted from the moment the recorder was matched to them, plus what it had
-    received before) and that the recorder received.
+    received before) and that the recorder received.  ``model``, ``gains``, ``figure_dir``
+    and ``title`` are what the run's figures are drawn with, and where they go.
     """
 
     metrics: dict
     run: TopicRun
     bag: Path | None
-    figures: list
     messages: int
     published: dict = field(default_factory=dict)
     recorded: dict = field(default_factory=dict)
     #: one sentence per way the run fell short of its plan (messages the recorder never
     #: got, control cycles that did not run); empty for a complete run
     shortfalls: list = field(default_factory=list)
+    model: BaseModel | None = None
+    gains: Any = None                 # the controller's PotentialGains
+    figure_dir: Path | None = None    # <out>/<run-name>/figures/ (<out>/<run-name>/ unrecorded)
+    title: str = ''
 
     @property
     def lost(self) -> int:
@@ -514,8 +518,7 @@ def _progress_printer(label: str, total: float, enabled: bool,
 
 def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int | None = None,
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
-             config: str | None = None, record: bool = True, plot: bool = True,
-             progress: bool = False, reaction_timeout: float = 30.0,
+             config: str | None = None, record: bool = True, progress: bool = False, reaction_timeout: float = 30.0,
              foxglove: int | None = None) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
 
@@ -674,7 +677,8 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         messages = sum(recorded.values()) + recorder.derived
         planned = int(round(scene.duration * ctrl.settings.rate_hz))
         metrics.update({
-            'messages_published': sum(published.values()), 'messages_recorded': messages,
+            'messages_published': sum(published.values()),
+            'messages_recorded': sum(recorded.values()),
             'count_mismatch_topics': sorted(t for t in recorded
                                             if recorded[t] != published.get(t)),
             'cycles_planned': planned})
@@ -685,18 +689,11 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
         if bag is not None:
             bag.close()
             bag_path = bag.path
-        figures = []
-        if plot:
-            from ..plots import actual_icm, plot_run
-            fig_dir = (out / name / 'figures') if bag_path is not None else (out / name)
-            actual = actual_icm(model, run.steer_angle, run.steer_rate, run.drive_rate)
-            figures = plot_run(fig_dir, model, ctrl.settings.controller_config.gains, t=run.t,
-                               target=run.target, icm=run.icm,
-                               steer_rate_cmd=run.steer_rate_cmd, actual=actual,
-                               title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
-            (fig_dir / 'metrics.json').write_text(json.dumps(_clean(metrics), indent=1) + '\n')
-        return DemoResult(metrics, run, bag_path, figures, messages, published, recorded,
-                          shortfalls)
+        return DemoResult(
+            metrics, run, bag_path, messages, published, recorded, shortfalls, model=model,
+            gains=ctrl.settings.controller_config.gains,
+            figure_dir=(out / name / 'figures') if bag_path is not None else (out / name),
+            title=f'({scene.name}, {ctrl.settings.controller}, ROS)')
     except LockstepTimeout as exc:
         raise DemoError(f'a node stopped reacting: {exc}'
                         f'{_stall_state(ctrl, player, fake)}') from None
@@ -749,16 +746,3 @@ def describe_shortfalls(published: dict, recorded: dict, cycles: int, planned: i
                    'of scenario): cycles came late or not at all, as on a busy machine in '
                    'real time; the metrics cover the cycles that ran')
     return out
-
-
-def _clean(value):
-    """Return ``value`` with numpy scalars as Python numbers and non-finite floats as None."""
-    if isinstance(value, dict):
-        return {k: _clean(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_clean(v) for v in value]
-    if hasattr(value, 'item'):
-        value = value.item()
-    if isinstance(value, float) and not np.isfinite(value):
-        return None
-    return value

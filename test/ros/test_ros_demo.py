@@ -23,7 +23,7 @@ TOPICS = {'/cmd_vel', '/wheel_commands', '/joint_states', '/odom', '/icm_state',
 
 def test_fast_demo_reproduces_the_core_closed_loop_through_the_topics(tmp_path):
     """Lockstep makes the ROS run the core's loop: same commands, same metrics."""
-    result = run_demo('fig8', out=tmp_path, fast=True, record=True, plot=False)
+    result = run_demo('fig8', out=tmp_path, fast=True, record=True)
     m = result.metrics
     assert m['cycles'] == 200 and m['sim_time'] == pytest.approx(10.0)
     assert m['steer_rate_violations'] == 0 and m['drive_rate_violations'] == 0
@@ -54,8 +54,7 @@ def test_fast_demo_reproduces_the_core_closed_loop_through_the_topics(tmp_path):
 
 
 def test_real_time_demo_takes_the_scenario_s_time(tmp_path):
-    result = run_demo('fig8', duration=1.5, out=tmp_path, fast=False, record=False,
-                      plot=False)
+    result = run_demo('fig8', duration=1.5, out=tmp_path, fast=False, record=False)
     m = result.metrics
     assert 1.4 <= m['wall_time'] <= 3.0
     assert 27 <= m['cycles'] <= 30                # 20 Hz on the wall clock

@@ -14,7 +14,7 @@ from cob_icm_controller.ros.demo import run_demo
 def test_demo_bag_has_tf_robot_description_and_markers_rosbags_decodes(tmp_path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
-    result = run_demo('fig8', duration=3.0, out=tmp_path, fast=True, record=True, plot=False)
+    result = run_demo('fig8', duration=3.0, out=tmp_path, fast=True, record=True)
     assert result.metrics['count_mismatch_topics'] == []
     store = get_typestore(Stores.ROS2_JAZZY)
     got: dict = {}
@@ -52,7 +52,7 @@ def test_scene_figure_renders_a_demo_bag_and_reads_the_urdf(tmp_path):
                       wheel_offset=0.03)
     got = base_from_urdf(urdf_text(wide), BaseConfig())
     assert got.axes == wide.axes and got.wheel_offset == 0.03
-    result = run_demo('fig8', duration=2.0, out=tmp_path, fast=True, record=True, plot=False)
+    result = run_demo('fig8', duration=2.0, out=tmp_path, fast=True, record=True)
     out = tmp_path / 'scene.png'
     assert main([str(result.bag), '-o', str(out), '--at', '1.5']) == 0
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n' and out.stat().st_size > 10_000
@@ -63,7 +63,7 @@ def test_replay_of_a_demo_bag_leaves_out_what_it_cannot_publish(tmp_path, contex
     """/tf without tf2_msgs: left out and named, the rest of the bag plays."""
     from cob_icm_controller.bag.player import Player
     pytest.importorskip('cob_icm_controller.bag.tf')
-    result = run_demo('fig8', duration=1.0, out=tmp_path, fast=True, record=True, plot=False)
+    result = run_demo('fig8', duration=1.0, out=tmp_path, fast=True, record=True)
     player = Player(context, result.bag)
     try:
         try:

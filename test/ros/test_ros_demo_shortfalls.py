@@ -49,8 +49,8 @@ def test_shortfalls_name_the_lost_messages_and_the_cycles_not_run():
 
 
 def test_a_result_with_lost_messages_says_how_many():
-    result = demo.DemoResult({}, None, None, [], 0, published={'/odom': 10, '/a': 3},
+    result = demo.DemoResult({}, None, None, 0, published={'/odom': 10, '/a': 3},
                              recorded={'/odom': 8, '/a': 3})
     assert result.lost == 2
-    assert demo.DemoResult({}, None, None, [], 0, published={'/a': 3},
+    assert demo.DemoResult({}, None, None, 0, published={'/a': 3},
                            recorded={'/a': 3}).lost == 0

@@ -135,7 +135,7 @@ def test_demo_serves_its_run_to_a_websocket_client(tmp_path):
         # the client retries until the demo's server is up; the demo runs 4 s of real time
         def run():
             box['result'] = run_demo('fig8', duration=4.0, out=tmp_path, fast=False,
-                                     record=False, plot=False, foxglove=port)
+                                     record=False, foxglove=port)
         thread = threading.Thread(target=run)
         thread.start()
         thread.join(60.0)

@@ -26,10 +26,10 @@ def _max_rss_mib() -> float:
 
 
 def test_random_soak_through_both_nodes(tmp_path):
-    run_demo('random', duration=5.0, controller='sphere', out=tmp_path / 'warm', plot=False)
+    run_demo('random', duration=5.0, controller='sphere', out=tmp_path / 'warm')
     peak_before = _max_rss_mib()
     result = run_demo('random', duration=DURATION, seed=3, controller='sphere',
-                      out=tmp_path, plot=False)
+                      out=tmp_path)
     peak_growth = _max_rss_mib() - peak_before
     m = result.metrics
     assert m['cycles'] == int(DURATION * 20)
