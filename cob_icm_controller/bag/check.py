@@ -19,7 +19,8 @@ lockstep run (``cob-icm demo --fast``, a simulation), under this convention:
 2. *Commands* are the Twists on the controller's sources at their log times: a command
    logged at ``t`` is seen by every cycle at ``T >= t`` and fresh while
    ``T - t < command_timeout``; the highest priority wins, in a tie the later one.
-3. *The plant* starts at the first ``joint_states`` and advances in the fake base's steps.
+3. *The plant* starts at the first ``joint_states`` and advances in the fake base's steps;
+   its state is the measurement of the core and of the output guard (fresh every cycle).
 """
 
 from __future__ import annotations
@@ -172,6 +173,7 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
     """Recompute the run's cycles; return recomputed and matched recorded arrays."""
     from ..core.base import WheelState
     from ..core.controllers import make_controller
+    from ..core.guard import OutputGuard
     from ..core.icm import twist_to_icm
     from ..core.plant import WheelModulePlant
     s = settings
@@ -195,6 +197,8 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
                              np.zeros(n))
     plant = WheelModulePlant(s.base, s.plant_config, initial)
     ctrl = make_controller(s.controller, s.model, s.controller_config, 1.0 / s.rate_hz)
+    # the controller's output guard, the plant's state as its (always fresh) measurement
+    guard = OutputGuard(s.base, 1.0 / s.rate_hz)
     step_ns = s.plant_step_ns
     step_s = step_ns * 1e-9
 
@@ -259,7 +263,8 @@ def run_closed_loop(run: RecordedRun, settings: _Settings) -> dict[str, Any]:
         else:
             icm = twist_to_icm(best[1], s.model.d_max, target[1], target[2])
             target = np.array([float(icm.rho), float(icm.phi), float(icm.theta)])
-        cmd = ctrl.step(target, measured)
+        cmd = guard.apply(ctrl.step(target, measured), measured,
+                          (t_ns - int(cycle_ns[k - 1])) * 1e-9 if k else None)
         icm_state[k] = ctrl.icm
         icm_target[k] = ctrl.limited_target(target)
         plant.command(cmd)
