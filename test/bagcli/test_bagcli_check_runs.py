@@ -66,6 +66,33 @@ def test_realtime_demo_with_a_changed_command_mismatches(realtime_bag: Path,
     assert 'steer position of bl_caster_rotation_joint' in bad.first_difference
 
 
+def test_cycle_inputs_without_the_guard_entries_compare_the_core(realtime_bag: Path,
+                                                                  tmp_path: Path) -> None:
+    """A recording whose cycle_inputs end at ``elapsed``: the core alone, and said so."""
+    from rclpy.serialization import deserialize_message, serialize_message
+    from sensor_msgs.msg import JointState
+    older = tmp_path / 'older'
+    reader = BagReader(realtime_bag)
+    with BagWriter(older) as writer:
+        for info in reader.topic_info():
+            writer.add_topic(info.name, info.type)
+        for topic, _, log_ns, publish_ns, data in reader.messages():
+            if topic == '/cycle_inputs':
+                msg = deserialize_message(data, JointState)
+                keep = list(msg.name).index('elapsed') + 1
+                msg.name, msg.position = msg.name[:keep], msg.position[:keep]
+                msg.velocity = msg.velocity[:keep]
+                data = serialize_message(msg)
+            writer.write(topic, data, log_ns, publish_ns)
+    full, core_only = check_run(realtime_bag), check_run(older)
+    assert core_only.method == 'cycle inputs' and core_only.cycles == full.cycles
+    assert any('cycles recorded without the output guard' in note
+               for note in core_only.notes), core_only.notes
+    assert not any('without the output guard' in note for note in full.notes), full.notes
+    if not full.guard_corrected:          # nothing the core-only comparison could miss
+        assert core_only.ok, core_only.lines()
+
+
 def test_the_check_reads_the_names_the_controller_records() -> None:
     """bag.check cannot import the ros layer: the two lists of cycle_inputs names agree."""
     from cob_icm_controller.bag import check
