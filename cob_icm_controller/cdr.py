@@ -530,10 +530,11 @@ def read_stamp(raw: bytes) -> int | None:
     """Return ``header.stamp`` (ns) of little-endian CDR bytes of a stamped message.
 
     A message that starts with a std_msgs/Header holds its stamp (int32 sec, uint32
-    nanosec) right after the encapsulation header.  None for another byte order or bytes
-    too short to hold one.
+    nanosec) right after the encapsulation header.  The header's options (bytes 2 and 3)
+    are not looked at: a sender may note there the padding it appended.  None for another
+    encapsulation or bytes too short to hold a stamp.
     """
-    if len(raw) < 12 or raw[:4] != HEADER_LE:
+    if len(raw) < 12 or raw[0] != 0 or raw[1] != 1:
         return None
     sec, nanosec = _STAMP.unpack_from(raw, 4)
     return sec * 1_000_000_000 + nanosec

@@ -189,4 +189,6 @@ def test_read_stamp_of_a_stamped_message() -> None:
     raw = _rclpy_bytes(msg)
     assert cdr.read_stamp(raw) == 1_700_000_000 * 10**9 + 999_999_999
     assert cdr.read_stamp(raw[:11]) is None
+    padded = raw[:2] + b'\x00\x03' + raw[4:] + b'\x00' * 3      # options: 3 bytes appended
+    assert cdr.read_stamp(padded) == 1_700_000_000 * 10**9 + 999_999_999
     assert cdr.read_stamp(b'\x00\x00\x00\x00' + raw[4:]) is None     # big-endian header
