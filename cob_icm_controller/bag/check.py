@@ -125,7 +125,7 @@ class _Settings:
 
 
 def _settings(config: Any, controller: str | None) -> _Settings:
-    """Load the parameter file (CONTRACT section 2 names, the nodes' defaults)."""
+    """Load the parameter file (the nodes' parameter names and defaults)."""
     from ..core.base import BaseModel
     from ..core.config import load_all, load_params
     from ..core.controllers import CONTROLLERS

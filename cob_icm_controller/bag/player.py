@@ -44,7 +44,7 @@ __all__ = [
     'qos_from_offered',
 ]
 
-#: icm_controller's default Twist inputs (CONTRACT section 2)
+#: icm_controller's default Twist inputs
 CONTROLLER_INPUTS = ('cmd_vel/joy', 'cmd_vel/arm', 'cmd_vel/nav', 'cmd_vel')
 TWIST = 'geometry_msgs/msg/Twist'
 TWIST_STAMPED = 'geometry_msgs/msg/TwistStamped'

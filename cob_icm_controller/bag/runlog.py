@@ -1,4 +1,4 @@
-"""A recorded controller run as arrays: the topics of CONTRACT section 2 read from a bag.
+"""A recorded controller run as arrays: the controller's topics read from a bag.
 
 The controller's outputs (``icm_state``, ``icm_target``, ``wheel_commands``), the base's
 ``joint_states`` and the Twist inputs (``cmd_vel``, ``cmd_vel/joy``, ...) are found by name

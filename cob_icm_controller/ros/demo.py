@@ -7,8 +7,8 @@ controller, fake base and recorder in the second); without it every node runs on
 clock, in real time.
 
 The recorder subscribes to every topic of the run, writes each message into a rosbag2 bag
-(``<out>/<run-name>/``, log time from its node clock) and keeps what the CONTRACT section-5
-metrics need: the commanded rates from ``wheel_commands``, the actual wheel states from
+(``<out>/<run-name>/``, log time from its node clock) and keeps what the settle and
+rate metrics need: the commanded rates from ``wheel_commands``, the actual wheel states from
 ``joint_states``, the tracked targets from ``icm_target`` and the controlled ICM from
 ``icm_state``.  The metrics are computed from those topics with ``core.metrics``; the
 result carries the run's arrays and what the figures need, and the command layer draws them
@@ -311,7 +311,7 @@ def topic_run(data: Recorded, start_ns: int, end_ns: int, period_ns: int) -> Top
 
 
 def run_metrics(model: BaseModel, run: TopicRun) -> dict:
-    """Return the CONTRACT section-5 metrics of a run measured on the topics."""
+    """Return the run's metrics (core.metrics) measured on the topics."""
     return compute_metrics(model, t_actual=run.t_actual, steer_rate_cmd=run.steer_rate_cmd,
                            drive_rate_cmd=run.drive_rate_cmd, steer_angle=run.steer_angle,
                            steer_rate=run.steer_rate, drive_rate=run.drive_rate,

@@ -58,7 +58,7 @@ def vector3(ns: int, xyz: Sequence[float]) -> Any:
 
 
 def trajectory(ns: int, names: Sequence[str], cmd: Any) -> Any:
-    """Return the one-point JointTrajectory of a WheelCommand (CONTRACT section 2)."""
+    """Return the one-point JointTrajectory of a WheelCommand, as wheel_commands carries it."""
     from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
     msg = JointTrajectory()
     msg.header.stamp = time_msg(ns)
