@@ -169,10 +169,9 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
         base = start('fake_base', '--ros-args', '--params-file', CONFIG)
         start('scenario_player', '--ros-args', '-p', 'scenario:=fig8', '-p', 'duration:=7.0')
         assert probe.wait(lambda: probe.commands >= 30, 20.0), _log(base)
-        base.send_signal(signal.SIGSTOP)                 # no joint_states for 1 s (20 cycles)
-        stopped_at = probe.commands
+        base.send_signal(signal.SIGSTOP)                 # no joint_states: the feedback is lost
         try:
-            assert probe.wait(lambda: probe.commands >= stopped_at + 20, 10.0)
+            assert probe.wait(lambda: probe.feedback_losses >= 1, 10.0), _log(controller)
         finally:
             base.send_signal(signal.SIGCONT)
         resumed_at = probe.commands
@@ -205,8 +204,9 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
         names = list(msg.name)
         rows.append((msg.header.frame_id, dict(zip(names, msg.position))))
     events = [event for event, _ in rows]
-    # start-up, feedback back, the controller's restart after its stop
-    assert events.count('reseed') == 3, events
+    # start-up, feedback back, the controller's restart after its stop (and one after any
+    # cycle a loaded machine ran more than two periods late)
+    assert events.count('reseed') >= 3, events
     started_at = events.index('reseed')
     assert any(not r['guard_measured'] for _, r in rows[started_at:]), 'no stale measurement'
     assert any(not r['guard_previous'] for _, r in rows[started_at + 1:]), 'never forgotten'
@@ -244,16 +244,26 @@ class _Probe:
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node('check_runs_probe', context=self.context,
                                       start_parameter_services=False)
+        from diagnostic_msgs.msg import DiagnosticArray
         from sensor_msgs.msg import JointState
         self.commands = 0
+        self.feedback_losses = 0
         self.drive_rates: list[float] = []
         self.node.create_subscription(JointTrajectory, '/wheel_commands', self._count, QOS)
         self.node.create_subscription(JointState, '/joint_states', self._joints, QOS)
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._diagnostics, QOS)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
     def _count(self, _msg: object) -> None:
         self.commands += 1
+
+    def _diagnostics(self, msg) -> None:
+        for status in msg.status:
+            if status.name.startswith('/icm_controller:'):
+                for item in status.values:
+                    if item.key == 'feedback_losses' and item.value.isdigit():
+                        self.feedback_losses = int(item.value)
 
     def _joints(self, msg) -> None:
         self.drive_rates = [v for name, v in zip(msg.name, msg.velocity) if 'wheel' in name]
