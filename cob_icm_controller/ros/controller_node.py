@@ -67,9 +67,8 @@ from dataclasses import dataclass
 import math
 import struct
 import time
-from typing import Sequence
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist, TwistStamped, Vector3Stamped
 import numpy as np
 from rclpy.clock import ClockChange, JumpThreshold
@@ -80,13 +79,16 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from ..cdr import HEADER_LE, field_offsets, serialize
-from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand, WheelState
+from ..core.arbitration import Source, select_source
+from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand
 from ..core.config import base_config, controller_config
-from ..core.controllers import Controller, ControllerConfig, SphereController, make_controller
+from ..core.controllers import Controller, ControllerConfig, make_controller
+from ..core.feedback import JointFeedback
 from ..core.guard import OutputGuard, check_loop_stability, continuity_break, fresh_within
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .cycle_log import CycleLog
+from .diagnostics import NodeDiagnostics
 from .forward import ForwardOutput, output_mode
 from .odometry import OdometryOutput
 from .scene import SceneOutput
@@ -161,144 +163,6 @@ def build_settings(values: dict) -> ControllerSettings:
         command_timeout=float(values['command_timeout']),
         feedback_timeout=float(values['feedback_timeout']),
         sources=sources, priorities=priorities)
-
-
-def transfer_state(old: Controller, new: Controller) -> None:
-    """Carry the motion over to a rebuilt controller core: no step in any set point.
-
-    A core of the same kind and ICM scale takes the controlled ICM and the last set points
-    as they are (a gain changed); any other (another controller, another d_max, the sphere
-    controller with its own plan) starts from the wheel states the last command leads to,
-    as it would from measured ones.
-    """
-    if type(old) is type(new) and old.model.d_max == new.model.d_max \
-            and not isinstance(old, SphereController):
-        new.phi, new.theta = old.phi, old.theta
-        new.phi_dot, new.theta_dot = old.phi_dot, old.theta_dot
-        new.rho_control.rho = old.rho_control.rho
-        new.rho_control.rho_dot = old.rho_control.rho_dot
-        new.aligning, new._align_goal = old.aligning, old._align_goal
-        new.last = old.last
-    else:
-        new.reset(old.planned_state())
-
-
-# ------------------------------------------------------------------ inputs
-@dataclass
-class Source:
-    """One Twist input: its latest accepted command and when it arrived (node clock)."""
-
-    topic: str
-    priority: int
-    twist: np.ndarray | None = None
-    received_ns: int | None = None
-    received: int = 0
-    rejected: int = 0
-    limited: int = 0            # accepted Twists tracked beyond the limits (scaled down)
-    unchecked: bool = False     # the latest Twist has not been compared with the limits yet
-
-
-def select_source(sources: Sequence[Source], now_ns: int, timeout_ns: int) -> Source | None:
-    """Return the freshest source of the highest priority younger than the timeout, or None."""
-    best = None
-    for source in sources:
-        if source.received_ns is None:
-            continue
-        age = now_ns - source.received_ns
-        if not 0 <= age < timeout_ns:
-            continue
-        if best is None or (source.priority, source.received_ns) > (best.priority,
-                                                                    best.received_ns):
-            best = source
-    return best
-
-
-class JointFeedback:
-    """The latest measured position and velocity of every wheel joint, merged by name.
-
-    Kept in plain lists (a message's few values are set one by one, cheaper than numpy's
-    item assignment); ``position``, ``velocity`` and ``received_ns`` give numpy copies.
-    """
-
-    def __init__(self, steer_joints: Sequence[str], drive_joints: Sequence[str]) -> None:
-        """Start with nothing measured."""
-        self.names = list(steer_joints) + list(drive_joints)
-        self._index = {name: i for i, name in enumerate(self.names)}
-        self._n = len(steer_joints)
-        self._position = [math.nan] * len(self.names)
-        self._velocity = [0.0] * len(self.names)
-        self._received_ns = [-1] * len(self.names)
-        #: when each joint was last measured on the steady clock (ns; -1: never)
-        self.wall_ns = [-1] * len(self.names)
-        self._complete = not self.names
-        self._pairs: dict[tuple[str, ...], tuple[tuple[int, int], ...]] = {}
-
-    @property
-    def position(self) -> np.ndarray:
-        """Return the latest measured positions (rad; nan: never measured)."""
-        return np.array(self._position, dtype=float)
-
-    @property
-    def velocity(self) -> np.ndarray:
-        """Return the latest measured velocities (rad/s; 0: never measured)."""
-        return np.array(self._velocity, dtype=float)
-
-    @property
-    def received_ns(self) -> np.ndarray:
-        """Return when each joint was last measured (node clock, ns; -1: never)."""
-        return np.array(self._received_ns, dtype=np.int64)
-
-    def update_values(self, names: tuple[str, ...], position: Sequence[float],
-                      velocity: Sequence[float], now_ns: int) -> bool:
-        """Take a message's names and values (sequences of floats); as :meth:`update`.
-
-        Which message entry goes to which wheel joint is worked out once per tuple of names
-        (a repeated name: its last entry counts, as in a dict).
-        """
-        pairs = self._pairs.get(names)
-        if pairs is None:
-            found = {}
-            for k, name in enumerate(names):
-                i = self._index.get(name)
-                if i is not None:
-                    found[i] = k
-            pairs = tuple(found.items())
-            if len(self._pairs) < 16:
-                self._pairs[names] = pairs
-        if not pairs:
-            return False
-        pos, vel, rec, wall = self._position, self._velocity, self._received_ns, self.wall_ns
-        wall_ns = time.monotonic_ns()
-        for i, k in pairs:
-            pos[i] = position[k]
-            vel[i] = velocity[k]
-            rec[i] = now_ns
-            wall[i] = wall_ns
-        if not self._complete:
-            self._complete = min(rec) >= 0
-        return True
-
-    @property
-    def complete(self) -> bool:
-        """Return whether every wheel joint has been measured."""
-        return self._complete
-
-    def stale(self, now_ns: int, timeout: float) -> list[str]:
-        """Return the joints not measured for ``timeout`` s or longer (or never)."""
-        limit = now_ns - int(round(timeout * 1e9))
-        return [name for name, t in zip(self.names, self._received_ns) if t < 0 or t <= limit]
-
-    def age(self, now_ns: int) -> float:
-        """Return how old (s) the oldest joint's measurement is (inf when one is missing)."""
-        if not self._complete:
-            return math.inf
-        return (now_ns - min(self._received_ns)) * 1e-9
-
-    def state(self) -> WheelState:
-        """Return the measured wheel states."""
-        n, pos, vel = self._n, self._position, self._velocity
-        return WheelState(np.array(pos[:n]), np.array(vel[:n]),
-                          np.array(pos[n:]), np.array(vel[n:]))
 
 
 # ------------------------------------------------------------------------ the node
@@ -633,12 +497,7 @@ class IcmControllerNode(Node):
         self._icm_target_msg = Vector3Stamped()
         self._cmd_vel_active_msg = TwistStamped()
         self._cmd_vel_active_msg.header.frame_id = 'base_link'
-        self._diagnostic_values = [KeyValue(key=key) for key in DIAGNOSTIC_KEYS]
-        self._diagnostic_status = DiagnosticStatus(
-            name=f'{self.get_fully_qualified_name()}: ICM control',
-            hardware_id='cob_icm_controller',
-            values=self._diagnostic_values)
-        self._diagnostic_array = DiagnosticArray(status=[self._diagnostic_status])
+        self._diagnostics = NodeDiagnostics(self, 'ICM control', DIAGNOSTIC_KEYS)
 
     def _publish_command(self, cmd: WheelCommand, now_ns: int) -> None:
         layout = self._trajectory_layout
@@ -720,22 +579,14 @@ class IcmControllerNode(Node):
             str(self.held_cycles),
             '; '.join(self.watch.problems),
         )
-        for item, value in zip(self._diagnostic_values, values):
-            item.value = value
-        status = self._diagnostic_status
-        status.level = level
-        status.message = message
-        array = self._diagnostic_array
-        stamp = array.header.stamp
-        stamp.sec, stamp.nanosec = divmod(int(now_ns), 1_000_000_000)
-        self.diagnostics_pub.publish(array)
+        self._diagnostics.publish(self.diagnostics_pub, now_ns, level, message, values)
 
     # ------------------------------------------------------------- runtime changes
     def _apply_settings(self, settings: ControllerSettings) -> None:
         old = self.settings
         self.settings = settings
         controller = settings.make_controller()
-        transfer_state(self.controller, controller)
+        controller.continue_from(self.controller)
         self.controller = controller
         self.odometry_output.odometry.model = settings.model
         guard = OutputGuard(settings.base, 1.0 / settings.rate_hz)

@@ -51,7 +51,7 @@ import array
 from collections import deque
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -65,12 +65,17 @@ from ..core.base import BaseModel, ConfigError, WheelState
 from ..core.config import base_config, plant_config
 from ..core.plant import WheelModulePlant
 from . import convert
+from .diagnostics import NodeDiagnostics
 from .forward import ForwardInput
 from .params import FAKE_BASE, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 from .watch import SourceLock
 
 NODE_NAME = 'fake_base'
+#: the keys of fake_base's diagnostic status, in the order they are published
+DIAGNOSTIC_KEYS = ('commands_received', 'commands_refused', 'last_refusal', 'commands_dropped',
+                   'second_source_refused', 'joint_states_dropped', 'plant_steps',
+                   'clipped_steps', 'wheel_slip')
 MAX_REALTIME_STEP = 0.1     # s: a stalled wall-clock tick is not integrated beyond this
 
 
@@ -176,6 +181,7 @@ class FakeBaseNode(Node):
         self.odom_pub = self.create_publisher(Odometry, 'fake_base/odom', QOS)
         self.slip_pub = self.create_publisher(Float64, 'wheel_slip', QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
+        self._diagnostics = NodeDiagnostics(self, 'wheel modules', DIAGNOSTIC_KEYS)
         self.clock_pub = (self.create_publisher(ClockMsg, '/clock', QOS)
                           if s.publish_clock else None)
         self._build_messages()
@@ -373,25 +379,18 @@ class FakeBaseNode(Node):
                               f'injected loss: {new[1]} wheel_commands, {new[2]} joint_states')
         else:
             level, message = DiagnosticStatus.OK, 'running'
-        values = {
-            'commands_received': self.commands_received,
-            'commands_refused': self.commands_refused,
-            'last_refusal': self.last_refusal,
-            'commands_dropped': self.commands_dropped,
-            'second_source_refused': self._source_lock.refused,
-            'joint_states_dropped': self.joint_states_dropped,
-            'plant_steps': self.plant.steps,
-            'clipped_steps': self.plant.clipped_steps,
-            'wheel_slip': f'{self.slip:.6g}',
-        }
-        status = DiagnosticStatus(level=level,
-                                  name=f'{self.get_fully_qualified_name()}: wheel modules',
-                                  message=message, hardware_id='cob_icm_controller',
-                                  values=[KeyValue(key=k, value=str(v))
-                                          for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = convert.time_msg(ns)
-        self.diagnostics_pub.publish(array)
+        values = (                                      # in the order of DIAGNOSTIC_KEYS
+            self.commands_received,
+            self.commands_refused,
+            self.last_refusal,
+            self.commands_dropped,
+            self._source_lock.refused,
+            self.joint_states_dropped,
+            self.plant.steps,
+            self.plant.clipped_steps,
+            f'{self.slip:.6g}',
+        )
+        self._diagnostics.publish(self.diagnostics_pub, ns, level, message, values)
 
     # ------------------------------------------------------------- runtime changes
     def _apply_settings(self, settings: FakeBaseSettings) -> None:

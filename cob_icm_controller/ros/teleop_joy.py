@@ -17,18 +17,21 @@ from __future__ import annotations
 
 import math
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Twist
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
 
 from . import convert
+from .diagnostics import NodeDiagnostics
 from .params import TELEOP_JOY, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 
 NODE_NAME = 'teleop_joy'
 AXES = ('linear.x', 'linear.y', 'angular.yaw')
+#: the keys of teleop_joy's diagnostic status, in the order they are published
+DIAGNOSTIC_KEYS = ('joy_received', 'joy_refused', 'last_refusal')
 
 
 class JoyTeleopNode(Node):
@@ -55,6 +58,7 @@ class JoyTeleopNode(Node):
         self.publisher = self.create_publisher(Twist, 'cmd_vel/joy', QOS)
         self._sub = self.create_subscription(Joy, 'joy', self._on_joy, QOS)
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, '~/diagnostics', QOS)
+        self._diagnostics = NodeDiagnostics(self, 'Joy to Twist', DIAGNOSTIC_KEYS)
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
 
     def _apply(self, v: dict) -> None:
@@ -88,15 +92,9 @@ class JoyTeleopNode(Node):
         new, self._reported = self.refused - self._reported, self.refused
         level, message = ((DiagnosticStatus.WARN, f'{new} Joy refused, last: '
                            f'{self.last_refusal}') if new else (DiagnosticStatus.OK, 'running'))
-        values = {'joy_received': self.received, 'joy_refused': self.refused,
-                  'last_refusal': self.last_refusal}
-        status = DiagnosticStatus(level=level, name=f'{self.get_fully_qualified_name()}: Joy to Twist',
-                                  message=message, hardware_id='cob_icm_controller',
-                                  values=[KeyValue(key=k, value=str(v))
-                                          for k, v in values.items()])
-        array = DiagnosticArray(status=[status])
-        array.header.stamp = self.get_clock().now().to_msg()
-        self.diagnostics_pub.publish(array)
+        self._diagnostics.publish(self.diagnostics_pub, self.get_clock().now().nanoseconds,
+                                  level, message,
+                                  (self.received, self.refused, self.last_refusal))
 
     def _check(self, msg: Joy) -> str | None:
         """Return why a Joy message cannot be used, or None."""

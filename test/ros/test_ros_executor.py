@@ -254,7 +254,7 @@ def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, mon
 # ------------------------------------------------- what the faster cycle must keep
 def test_joint_feedback_update_values_is_a_merge_by_name():
     """The per-name-list index gives what a dict merge gives: any order, subset, repeats."""
-    from cob_icm_controller.ros.controller_node import JointFeedback
+    from cob_icm_controller.core.feedback import JointFeedback
     import numpy as np
     steer = ['s0', 's1', 's2', 's3']
     drive = ['d0', 'd1', 'd2', 'd3']

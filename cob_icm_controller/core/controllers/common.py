@@ -167,6 +167,24 @@ class Controller:
         """Compute one cycle's wheel set points for target (rho, phi, theta)."""
         raise NotImplementedError
 
+    def continue_from(self, other: Controller) -> None:
+        """Take over the motion of ``other``, the core this one replaces: no step in any set point.
+
+        A core of the same kind and ICM scale takes the controlled ICM and the last set points
+        as they are (a gain changed); any other (another controller, another d_max) starts
+        from the wheel states the last command of ``other`` leads to, as it would from
+        measured ones.
+        """
+        if type(other) is type(self) and other.model.d_max == self.model.d_max:
+            self.phi, self.theta = other.phi, other.theta
+            self.phi_dot, self.theta_dot = other.phi_dot, other.theta_dot
+            self.rho_control.rho = other.rho_control.rho
+            self.rho_control.rho_dot = other.rho_control.rho_dot
+            self.aligning, self._align_goal = other.aligning, other._align_goal
+            self.last = other.last
+        else:
+            self.reset(other.planned_state())
+
     def planned_state(self) -> WheelState:
         """Return the wheel states the last command leads to (where a successor starts)."""
         last = self.last

@@ -302,6 +302,14 @@ class SphereController(FastPathMixin, Controller):
         """Return the wheel states at the end of the segment last commanded."""
         return WheelState(self.psi, self.w_s, self.drive_angle, self.w_d)
 
+    def continue_from(self, other) -> None:
+        """Start from the wheel states the last command of ``other`` leads to.
+
+        Even from another sphere core: the plan is made from the wheel states, so it is
+        made afresh from those.
+        """
+        self.reset(other.planned_state())
+
     # --------------------------------------------------------------- geometry
     def _axis_velocities(self, n):
         """Return ``(ux, uy)`` (lists of N), the axis velocities per unit rho at n."""
