@@ -19,10 +19,11 @@ keys are set at start-up and when a parameter change rebuilds the core); icm_sta
 icm_target, cmd_vel_active and diagnostics are only filled and published while something
 subscribes to them (a message without a subscriber is delivered to nobody; counted by the
 middleware's matched subscriptions).  wheel_commands is published every cycle, as the CDR
-bytes rclpy's serializer wrote for that message once, with the cycle's stamp and set points
-packed in (see ``_trajectory_layout``); joint_states are taken as bytes too (a raw
-subscription) and read by :class:`~cob_icm_controller.ros.convert.JointStateReader`, no
-message object built: the same messages on the wire, a fraction of the CPU time.
+bytes of that message serialized once, with the cycle's stamp and set points packed in
+(:class:`~cob_icm_controller.ros.convert.TrajectoryTemplate`); joint_states are taken as
+bytes too (a raw subscription) and read by
+:class:`~cob_icm_controller.ros.convert.JointStateReader`, no message object built: the
+same messages on the wire, a fraction of the CPU time.
 
 Arbitration: the freshest Twist of the highest-priority source younger than
 ``command_timeout`` is the target.  With no fresh source the target is rho = 0 with the last
@@ -63,9 +64,7 @@ steering angles held) is published and its delivery awaited briefly.
 from __future__ import annotations
 
 import array
-from dataclasses import dataclass
 import math
-import struct
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -74,27 +73,24 @@ import numpy as np
 from rclpy.clock import ClockChange, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
-from rclpy.validate_topic_name import validate_topic_name
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..cdr import HEADER_LE, field_offsets, serialize
 from ..core.arbitration import Source, select_source
-from ..core.base import BaseConfig, BaseModel, ConfigError, WheelCommand
-from ..core.config import base_config, controller_config
-from ..core.controllers import Controller, ControllerConfig, make_controller
+from ..core.base import WheelCommand
 from ..core.feedback import JointFeedback
-from ..core.guard import OutputGuard, check_loop_stability, continuity_break, fresh_within
+from ..core.guard import OutputGuard, continuity_break, fresh_within
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
+from .controller_settings import ControllerSettings, build_settings
 from .cycle_log import CycleLog
 from .diagnostics import NodeDiagnostics
 from .forward import ForwardOutput, output_mode
 from .odometry import OdometryOutput
-from .scene import SceneOutput
-from .sources import CommandInputs, source_types
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
 from .runtime import QOS, LogThrottle, parameter_list, run_main
+from .scene import SceneOutput
+from .sources import CommandInputs, source_types
 from .watch import GraphClockWatch, source_id
 
 NODE_NAME = 'icm_controller'
@@ -108,63 +104,6 @@ DIAGNOSTIC_KEYS = (
     'restarts', 'held_cycles', 'problems')
 
 
-# ------------------------------------------------------------------------ settings
-@dataclass(frozen=True)
-class ControllerSettings:
-    """Everything the node needs from its parameters, validated by the core."""
-
-    base: BaseConfig
-    model: BaseModel
-    controller_config: ControllerConfig
-    controller: str
-    rate_hz: float                      # Hz
-    command_timeout: float              # s
-    feedback_timeout: float             # s
-    sources: tuple[str, ...]
-    priorities: tuple[int, ...]
-
-    def make_controller(self) -> Controller:
-        """Return a fresh controller core for these settings."""
-        return make_controller(self.controller, self.model, self.controller_config,
-                               1.0 / self.rate_hz)
-
-
-def build_settings(values: dict) -> ControllerSettings:
-    """Build and validate the settings from parameter values (raises ConfigError/ValueError)."""
-    base = base_config(values)
-    model = BaseModel(base)
-    ctrl_cfg = controller_config(values)
-    rate = float(values['rate_hz'])
-    if not (math.isfinite(rate) and rate > 0.0):
-        raise ConfigError(f'parameter rate_hz = {rate!r} must be positive')
-    name = str(values['controller'])
-    try:
-        make_controller(name, model, ctrl_cfg, 1.0 / rate)
-    except ValueError as exc:
-        raise ConfigError(f'parameter controller: {exc}') from None
-    check_loop_stability(name, ctrl_cfg.gains, 1.0 / rate)
-    sources = tuple(str(s) for s in values['sources'])
-    priorities = tuple(int(p) for p in values['priorities'])
-    if not sources:
-        raise ConfigError('parameter sources: at least one Twist source is needed')
-    if len(sources) != len(priorities):
-        raise ConfigError(f'parameters sources and priorities must have the same length '
-                          f'({len(sources)} sources, {len(priorities)} priorities)')
-    if len(set(sources)) != len(sources):
-        raise ConfigError('parameter sources: topic names must be unique')
-    for topic in sources:
-        try:
-            validate_topic_name(topic)
-        except Exception as exc:    # noqa: BLE001 - rclpy's InvalidTopicNameException
-            raise ConfigError(f'parameter sources: {topic!r} is not a valid topic name '
-                              f'({" ".join(str(exc).split())})') from None
-    return ControllerSettings(
-        base=base, model=model, controller_config=ctrl_cfg, controller=name, rate_hz=rate,
-        command_timeout=float(values['command_timeout']),
-        feedback_timeout=float(values['feedback_timeout']),
-        sources=sources, priorities=priorities)
-
-
 # ------------------------------------------------------------------------ the node
 def _fill_vector3(msg: Vector3Stamped, xyz, sec: int, nanosec: int) -> None:
     """Set a Vector3Stamped's stamp and its three values (rho, phi, theta for an ICM)."""
@@ -172,33 +111,6 @@ def _fill_vector3(msg: Vector3Stamped, xyz, sec: int, nanosec: int) -> None:
     stamp.sec, stamp.nanosec = sec, nanosec
     vector = msg.vector
     vector.x, vector.y, vector.z = float(xyz[0]), float(xyz[1]), float(xyz[2])
-
-
-_STAMP = struct.Struct('<iI')            # builtin_interfaces/Time: int32 sec, uint32 nanosec
-
-
-def _trajectory_layout(traj: JointTrajectory, point: JointTrajectoryPoint):
-    """Return where the CDR bytes of a wheel_commands message hold its stamp and values.
-
-    The message is serialized once (:func:`~cob_icm_controller.cdr.serialize`: no trailing
-    slack, padding zeroed); each cycle packs its stamp and 3 x n values into those bytes at
-    the fields' offsets and publishes them, what publishing the message object would send
-    without rclpy's conversion of the message.  Returns (bytearray, stamp offset,
-    struct.Struct of n doubles, offsets of the positions, velocities and accelerations), or
-    None when the bytes are not little-endian plain CDR (the message object is then
-    published).
-    """
-    n = len(traj.joint_names)
-    point.positions = array.array('d', [0.0] * n)
-    point.velocities = array.array('d', [0.0] * n)
-    point.accelerations = array.array('d', [0.0] * n)
-    raw = serialize(traj)
-    if not n or raw[:4] != HEADER_LE:
-        return None
-    stamp, *values_at = field_offsets(traj, raw, [
-        ('header', 'stamp', 'sec'), ('points', 0, 'positions'), ('points', 0, 'velocities'),
-        ('points', 0, 'accelerations')])
-    return bytearray(raw), stamp, struct.Struct(f'<{n}d'), tuple(values_at)
 
 
 class IcmControllerNode(Node):
@@ -218,6 +130,7 @@ class IcmControllerNode(Node):
                          **node_options)
         #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
         self._throttle = LogThrottle(1.0)
+        # parameters: declared with their descriptors, validated by the core
         values = declare(self, CONTROLLER)
         self.settings = build_or_raise(build_settings, values)
         s = self.settings
@@ -231,8 +144,12 @@ class IcmControllerNode(Node):
             JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1),
                           on_clock_change=True),
             post_callback=self._on_clock_change)
+        # core objects: the controller, the measured joints, the Twist sources, the guard
         self.controller = s.make_controller()
         self.feedback = JointFeedback(s.base.steer_joints, s.base.drive_joints)
+        self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
+        self.output_guard = OutputGuard(s.base, 1.0 / s.rate_hz)
+        # the cycle's state and counts (in the diagnostics)
         self.started = False                      # reset from joint_states done
         self.target = np.zeros(3)                 # (rho, phi, theta) of the last cycle
         self.active: Source | None = None
@@ -248,13 +165,12 @@ class IcmControllerNode(Node):
         self.last_cycle_ns: int | None = None
         self.last_command_stamp_ns: int | None = None
         self.last_command: WheelCommand | None = None
-        self.output_guard = OutputGuard(s.base, 1.0 / s.rate_hz)
         self.restarts = 0                 # re-seeds from the measured state (stall, clock)
         self.held_cycles = 0              # cycles waiting for fresh joint_states to re-seed
         self._cycle_wall = -math.inf      # steady clock of the last cycle (s)
         self._reseed_after_ns: int | None = None    # steady clock: re-seed from newer ones
 
-        self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
+        # topics: the inputs, then the outputs; the cycle timer; parameter changes
         # each source takes Twist or TwistStamped, following its publishers (source_types)
         self.inputs = CommandInputs(
             self, self.sources,
@@ -424,6 +340,7 @@ class IcmControllerNode(Node):
             self.cmd_vel_active_pub.publish(msg)
         self._publish_diagnostics(now_ns, cmd)
 
+    # ------------------------------------------------------------ the cycle's steps
     def _continuous(self, now_ns: int) -> bool:
         """Return whether the core may go on from its belief; re-seed it when not.
 
@@ -480,6 +397,7 @@ class IcmControllerNode(Node):
             self.get_logger().info('joint_states back: restarted from the measured wheel '
                                    'states')
 
+    # ------------------------------------------------------------------- outputs
     def _build_messages(self) -> None:
         """Build the message objects every cycle fills (again after a parameter change).
 
@@ -492,7 +410,7 @@ class IcmControllerNode(Node):
         point = JointTrajectoryPoint()
         traj.points = [point]
         self._trajectory_msg, self._trajectory_point = traj, point
-        self._trajectory_layout = _trajectory_layout(traj, point)
+        self._trajectory_layout = convert.TrajectoryTemplate.of(traj, point)
         self._icm_state_msg = Vector3Stamped()
         self._icm_target_msg = Vector3Stamped()
         self._cmd_vel_active_msg = TwistStamped()
@@ -510,13 +428,7 @@ class IcmControllerNode(Node):
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
             self.wheel_commands_pub.publish(msg)
         elif layout is not None and -2**31 <= sec < 2**31:
-            buf, stamp_at, values, at = layout
-            _STAMP.pack_into(buf, stamp_at, sec, nanosec)
-            pack_into = values.pack_into
-            pack_into(buf, at[0], *cmd.steer_angle.tolist(), *cmd.drive_angle.tolist())
-            pack_into(buf, at[1], *cmd.steer_rate.tolist(), *cmd.drive_rate.tolist())
-            pack_into(buf, at[2], *cmd.steer_accel.tolist(), *cmd.drive_accel.tolist())
-            self.wheel_commands_pub.publish(bytes(buf))
+            self.wheel_commands_pub.publish(layout.pack(cmd, sec, nanosec))
         else:
             msg, point = self._trajectory_msg, self._trajectory_point
             stamp = msg.header.stamp

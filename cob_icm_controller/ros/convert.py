@@ -7,8 +7,10 @@ its joints differently still works.  Functions that read a message raise
 
 from __future__ import annotations
 
+import array
 import functools
 import math
+import struct
 from typing import Sequence
 
 from builtin_interfaces.msg import Duration, Time
@@ -20,7 +22,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from ..cdr import CdrError, read_joint_state
+from ..cdr import HEADER_LE, CdrError, field_offsets, read_joint_state, serialize
 from ..core.base import WheelCommand, WheelState
 from ..errors import CobIcmError
 
@@ -184,6 +186,55 @@ def trajectory_points(cmd: WheelCommand) -> list:
 
 
 # -------------------------------------------------------------------- joint states
+class TrajectoryTemplate:
+    """wheel_commands as bytes: a one-point JointTrajectory serialized once, patched per command.
+
+    The message is serialized once (:func:`~cob_icm_controller.cdr.serialize`: no trailing
+    slack, padding zeroed); each command packs its stamp and 3 x n values into those bytes at
+    the fields' offsets, what publishing the message object would send without rclpy's
+    conversion of the message.
+    """
+
+    _STAMP = struct.Struct('<iI')        # builtin_interfaces/Time: int32 sec, uint32 nanosec
+
+    def __init__(self, raw: bytes, stamp_at: int, n: int, values_at: tuple[int, ...]) -> None:
+        """Keep the bytes, the stamp's offset and those of the three arrays of n doubles."""
+        self._buf = bytearray(raw)
+        self._stamp_at = stamp_at
+        self._values = struct.Struct(f'<{n}d')
+        self._at = values_at
+
+    @classmethod
+    def of(cls, traj: JointTrajectory,
+           point: JointTrajectoryPoint) -> TrajectoryTemplate | None:
+        """Return the template of ``traj`` with its single ``point`` (given n zeros here).
+
+        None when there are no joints or the bytes are not little-endian plain CDR (the
+        message object is then published).
+        """
+        n = len(traj.joint_names)
+        point.positions = array.array('d', [0.0] * n)
+        point.velocities = array.array('d', [0.0] * n)
+        point.accelerations = array.array('d', [0.0] * n)
+        raw = serialize(traj)
+        if not n or raw[:4] != HEADER_LE:
+            return None
+        stamp, *values_at = field_offsets(traj, raw, [
+            ('header', 'stamp', 'sec'), ('points', 0, 'positions'), ('points', 0, 'velocities'),
+            ('points', 0, 'accelerations')])
+        return cls(raw, stamp, n, tuple(values_at))
+
+    def pack(self, cmd: WheelCommand, sec: int, nanosec: int) -> bytes:
+        """Return the message's bytes with this stamp and the command's set points."""
+        buf, at = self._buf, self._at
+        self._STAMP.pack_into(buf, self._stamp_at, sec, nanosec)
+        pack_into = self._values.pack_into
+        pack_into(buf, at[0], *cmd.steer_angle.tolist(), *cmd.drive_angle.tolist())
+        pack_into(buf, at[1], *cmd.steer_rate.tolist(), *cmd.drive_rate.tolist())
+        pack_into(buf, at[2], *cmd.steer_accel.tolist(), *cmd.drive_accel.tolist())
+        return bytes(buf)
+
+
 def joint_state_msg(state: WheelState, steer_joints: Sequence[str],
                     drive_joints: Sequence[str], ns: int) -> JointState:
     """Return the JointState of wheel states: positions and velocities of all joints."""
