@@ -15,15 +15,15 @@ for the RIHS01 type hash; the few types used here that PyPI does not install
 from __future__ import annotations
 
 import copy
+from dataclasses import dataclass
 import functools
 import hashlib
+from itertools import repeat
 import json
 import os
+from pathlib import Path
 import struct
 import sys
-from dataclasses import dataclass
-from itertools import repeat
-from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 from .errors import CobIcmError
@@ -77,8 +77,7 @@ def _prefixes() -> list[Path]:
 def package_share_directory(package: str) -> Path | None:
     """Return the share directory of an installed ROS package, or None."""
     try:
-        from ament_index_python.packages import (
-            PackageNotFoundError, get_package_share_directory)
+        from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
     except ImportError:  # pragma: no cover - ament_index_python ships with rclpy
         get_package_share_directory = None  # type: ignore[assignment]
         PackageNotFoundError = LookupError  # type: ignore[assignment,misc]

@@ -9,12 +9,13 @@ stops, and finishes its bag, with the launch.  teleop_joy needs a joy driver pub
 sensor_msgs/Joy on ``joy`` (``ros2 run joy joy_node``).
 """
 
-from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument
 from launch.conditions import IfCondition
 from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
+
+from launch import LaunchDescription
 
 PACKAGE = 'cob_icm_controller'
 

@@ -4,11 +4,11 @@ from __future__ import annotations
 
 import json
 import math
-import struct
 from pathlib import Path
+import struct
 
-import pytest
 from hypothesis import given, settings, strategies as st
+import pytest
 
 from cob_icm_controller import cdr
 
@@ -146,6 +146,7 @@ def test_tf_bag_reads_in_rosbags(tmp_path: Path) -> None:
     """A bag with /tf written from values: rosbags finds the type and decodes the transforms."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_typestore
+
     from cob_icm_controller.bag import BagReader, BagWriter, message_definition, type_hash
     bag = tmp_path / 'tf'
     with BagWriter(bag) as writer:

@@ -25,8 +25,8 @@ lockstep run (``cob-icm demo --fast``, a simulation), under this convention:
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass, field
+import os
 from typing import Any
 
 import numpy as np
@@ -503,7 +503,8 @@ def check_run(path: str | os.PathLike[str], *, config: Any = None,
         over = np.argwhere(~(diff <= tolerance))
         if len(over) and (first is None or over[0][0] < first[0]):
             k, i = int(over[0][0]), int(over[0][1])
-            first = (k, f"cycle {k} at {(result['cycle_ns'][k] - result['cycle_ns'][0]) * 1e-9:.3f}"
+            at = (result['cycle_ns'][k] - result['cycle_ns'][0]) * 1e-9
+            first = (k, f"cycle {k} at {at:.3f}"
                      f" s, {'steer' if i < n else 'drive'} {what} of {joints[i]}: recomputed "
                      f'{result[what][k, i]:.9g}, recorded {theirs[index][k, i]:.9g}')
     information: dict[str, float] = {}

@@ -28,9 +28,9 @@ names are absolute and are published as recorded.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import time
-from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Iterator, Mapping
 
 from .reader import BagReader

@@ -9,16 +9,16 @@ a finished file to seek, and stop at the first damaged record of an unfinished o
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import heapq
 import io
 import logging
 import os
+from pathlib import Path
 import re
 import struct
-import zlib
-from dataclasses import dataclass, field
-from pathlib import Path
 from typing import Any, Iterable, Iterator
+import zlib
 
 from mcap.data_stream import ReadDataStream
 from mcap.exceptions import McapError

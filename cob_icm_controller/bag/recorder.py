@@ -27,8 +27,8 @@ The recorder never spins by itself: add :attr:`Recorder.node` to an executor.
 from __future__ import annotations
 
 import os
-import threading
 from pathlib import Path
+import threading
 from typing import Any, Callable, Iterable
 
 from .schema import BagError, canonical_type_name, message_class, type_name_of

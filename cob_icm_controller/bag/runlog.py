@@ -12,9 +12,9 @@ The paper's figures of such a run are drawn by :func:`cob_icm_controller.plots.b
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 import math
 import os
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 

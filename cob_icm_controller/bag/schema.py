@@ -5,8 +5,8 @@ from __future__ import annotations
 import functools
 import importlib
 import json
-import re
 from pathlib import Path
+import re
 from typing import Any
 
 from ..cdr import EMBEDDED_MSG, package_share_directory, type_hash as _computed_type_hash

@@ -3,18 +3,17 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import shutil
 import threading
 import time
-from pathlib import Path
 from typing import IO, Any, Sequence
 
 from mcap.writer import CompressionType, Writer as _McapWriter
 import yaml
 
 from ..cdr import serialize
-from .schema import (
-    BagError, canonical_type_name, definition_and_encoding, type_hash, type_name_of)
+from .schema import BagError, canonical_type_name, definition_and_encoding, type_hash, type_name_of
 
 __all__ = [
     'BagWriter',

@@ -12,11 +12,11 @@ from __future__ import annotations
 
 import argparse
 import os
+from pathlib import Path
 import signal
 import sys
 import threading
 import time
-from pathlib import Path
 from typing import Any, Callable
 
 from .common import CliError, non_negative, positive, print_json
@@ -99,6 +99,7 @@ class _StopSignals:
 def _ros_context(ros_args: list[str] | None) -> Any:
     """Return an initialised rclpy Context (never reading sys.argv, no rclpy signal handlers)."""
     from rclpy.context import Context
+
     from ..ros.runtime import init_quietly, ros_argument_error
     context = Context()
     # only what follows --ros-args: never the subcommand's own arguments (or sys.argv)
@@ -142,9 +143,11 @@ def cmd_record(args: Any) -> int:
         context = _ros_context(args.ros_args)
         try:
             from rclpy.executors import SingleThreadedExecutor
+
+            from ..bag.tf import LiveTf
+
             # /tf and /tf_static from the recorded odom and joint_states (no tf2_msgs here)
             from ..core.base import BaseConfig
-            from ..bag.tf import LiveTf
             live_tf = LiveTf(BaseConfig())
             recorder = Recorder(context, output, None if args.all else args.topics,
                                 compression=args.compression, use_sim_time=args.use_sim_time,

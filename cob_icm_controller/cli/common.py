@@ -1,7 +1,7 @@
 """What every ``cob-icm`` subcommand module shares: the error type, argument types, output.
 
-Nothing here imports another module of this package but ``errors``: each subcommand module imports this
-one and the layers below (core, ros, bag), never another subcommand module.
+Nothing here imports another module of this package but ``errors``: each subcommand module
+imports this one and the layers below (core, ros, bag), never another subcommand module.
 """
 
 from __future__ import annotations
@@ -9,8 +9,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-
-from ..errors import CliError
 
 
 def float_arg(text: str) -> float:

@@ -28,10 +28,13 @@ import numpy as np
 
 from ..errors import ConfigError
 from .angles import TWO_PI, wrap
-from .parameters import COB3_AXES, COB3_DRIVE_JOINTS, COB3_STEER_JOINTS  # noqa: F401
-from .parameters import bounds as _bounds, default as _default
-
-
+from .parameters import (  # noqa: F401
+    COB3_AXES,
+    COB3_DRIVE_JOINTS,
+    COB3_STEER_JOINTS,
+    bounds as _bounds,
+    default as _default,
+)
 
 
 def _check_range(name: str, value: float, low: float, high: float,

@@ -35,8 +35,8 @@ def urdf_text(base: BaseConfig, name: str = 'cob3_base') -> str:
     centre = (0.5 * (max(xs) + min(xs)), 0.5 * (max(ys) + min(ys)))
     lines = [
         '<?xml version="1.0"?>',
-        f'<!-- generated from the base configuration by '
-        f'cob_icm_controller.core.description.urdf_text -->',
+        '<!-- generated from the base configuration by '
+        'cob_icm_controller.core.description.urdf_text -->',
         f'<robot name="{name}">',
         '  <material name="body"><color rgba="0.55 0.6 0.65 1"/></material>',
         '  <material name="caster"><color rgba="0.25 0.25 0.25 1"/></material>',

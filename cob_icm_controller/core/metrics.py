@@ -10,8 +10,8 @@ import math
 
 import numpy as np
 
-from .base import BaseModel
 from .angles import TWO_PI, diff
+from .base import BaseModel
 from .icm import icm_to_twist, twist_norm
 
 #: below this (m/s) a stop target counts as reached: 5 % of zero would never be
@@ -179,8 +179,9 @@ def target_settle_times(model: BaseModel, *, t_actual, steer_angle, steer_rate, 
 
 def target_start_states(t_actual, target_index, n_targets, steer_angle, steer_rate,
                         drive_rate, *, delay: float, initial_state=None):
-    """Return the wheel states (angle, steer rate, drive rate), each (T, N), at each target's
-    start plus the command delay, estimated from the samples.
+    """Return the wheel states at each target's start plus the command delay, from samples.
+
+    The states are (angle, steer rate, drive rate), each (T, N).
 
     The last sample before a target begins (``initial_state``, else the first sample, for a
     target that begins with the run) is carried over the delay at its rates.  Runs that

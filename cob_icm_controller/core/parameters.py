@@ -112,7 +112,8 @@ BASE = (
 CONTROLLER = BASE + (
     Param('rate_hz', 20.0, 'control rate: wheel_commands, icm_state, icm_target, '
           'cmd_vel_active and diagnostics are published once per cycle', 'Hz', 0.1, 1000.0),
-    Param('controller', 'paper', 'controller core', '', constraint='direct | paper | sphere | tempo'),
+    Param('controller', 'paper', 'controller core', '',
+          constraint='direct | paper | sphere | tempo'),
     Param('command_timeout', 0.5, 'a source is fresh while its last Twist is younger than '
           'this; with no fresh source the base ramps down to rest', 's', 0.001, 60.0),
     Param('feedback_timeout', 0.5, 'joint_states older than this: diagnostics ERROR and '

@@ -205,8 +205,9 @@ class WheelModulePlant:
         return self.state
 
     def advance_values(self, duration: float) -> tuple:
-        """Do :meth:`advance`; return the states as lists (steer angle, steer rate, drive
-        angle, drive rate).
+        """Do :meth:`advance`; return the states as lists.
+
+        The lists are steer angle, steer rate, drive angle and drive rate.
 
         The integration steps are scheduled first (step length, the segment in force and
         its age), then each motor is integrated through all of them in turn: the motors do

@@ -32,7 +32,7 @@ class Scenario:
 
 
 def fig8(duration: float | None = None, seed: int | None = None) -> Scenario:
-    """The paper's Fig. 8 sequence (10 s)."""
+    """Return the paper's Fig. 8 sequence (10 s)."""
     times = np.array([0.0, 1.0, 2.6, 5.3, 9.0])
     targets = np.array([[0.0, 0.0, 0.0],
                         [1.0, 0.0, 0.8],      # forward driven left turn
@@ -44,7 +44,7 @@ def fig8(duration: float | None = None, seed: int | None = None) -> Scenario:
 
 def random_targets(duration: float | None = None, seed: int | None = 1,
                    period: float = 0.5, name: str = 'random') -> Scenario:
-    """The paper's Fig. 9 run: a new target every 0.5 s, uniform over the (phi, theta) plane.
+    """Return the paper's Fig. 9 run: a new target every 0.5 s, uniform over (phi, theta).
 
     rho = 1 m/s; theta is drawn uniform over [-pi/2, pi/2] as in the paper's plane.
     """
@@ -59,7 +59,7 @@ def random_targets(duration: float | None = None, seed: int | None = 1,
 
 
 def random_slow(duration: float | None = None, seed: int | None = 1) -> Scenario:
-    """The random run with a new target every 2 s instead of 0.5 s (default 30 min).
+    """Return the random run with a new target every 2 s instead of 0.5 s (default 30 min).
 
     At 0.5 s almost no target settles for any controller, so the mean settle time of the
     paper's run averages over the few easiest targets; with 2 s most targets settle and the

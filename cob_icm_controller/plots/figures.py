@@ -14,9 +14,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use('Agg')
-import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.patches import Ellipse, Patch  # noqa: E402
 from matplotlib.lines import Line2D  # noqa: E402
+from matplotlib.patches import Ellipse, Patch  # noqa: E402
+import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..core.base import BaseModel  # noqa: E402
@@ -235,7 +235,7 @@ def fig8c(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label:
 
 
 def steer_rates(path: Path, model: BaseModel, run: dict, label: str) -> Path:
-    """The commanded steering rate of each wheel over time, with the limit."""
+    """Draw the commanded steering rate of each wheel over time, with the limit."""
     t = run['t']
     limit = model.config.max_steer_rate
     fig, ax = plt.subplots(figsize=(7, 3.2))

@@ -22,9 +22,9 @@ import dataclasses
 import html
 import json
 import math
+from pathlib import Path
 import shlex
 import sys
-from pathlib import Path
 
 import numpy as np
 
@@ -179,6 +179,7 @@ def _comparison(results, out: Path, settings=()) -> list[Path]:
     """Write the side-by-side figures of several sim results of one scenario."""
     title = ', '.join([results[0].scenario.name, *settings])
     import matplotlib.pyplot as plt
+
     from . import figures as F
     from .data import figure_names, measured_icm
     files = []

@@ -23,6 +23,7 @@ class EarlyStop:
     requested = False
 
     def __call__(self, signum, frame) -> None:
+        """Note the signal; the node's own shutdown acts on it."""
         EarlyStop.requested = True
 
 

@@ -224,8 +224,10 @@ class IcmControllerNode(Node):
             self._reseed_after_ns = time.monotonic_ns()
 
     def _on_watch_change(self, changed: bool) -> None:
-        """Publish the diagnostics when a graph or clock problem appears or goes, and while
-        one lasts with no cycle running (no /clock) to publish them."""
+        """Publish the diagnostics when a graph or clock problem appears or goes.
+
+        Also while one lasts with no cycle running (no /clock) to publish them.
+        """
         if changed or time.monotonic() - self._cycle_wall > 0.5:
             self._publish_diagnostics(self._now_ns(), None)
 

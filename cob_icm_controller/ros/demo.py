@@ -57,7 +57,12 @@ from . import convert
 from .controller_node import IcmControllerNode
 from .fake_base_node import FakeBaseNode
 from .lockstep import (
-    LockstepDriver, LockstepTimeout, controller_settled, spin_until, spin_until_idle)
+    LockstepDriver,
+    LockstepTimeout,
+    controller_settled,
+    spin_until,
+    spin_until_idle,
+)
 from .runtime import QOS, StartupError, one_line, parameter_list
 from .scenario_player import ScenarioPlayerNode
 
@@ -518,7 +523,8 @@ def _progress_printer(label: str, total: float, enabled: bool,
 
 def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int | None = None,
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
-             config: str | None = None, record: bool = True, progress: bool = False, reaction_timeout: float = 30.0,
+             config: str | None = None, record: bool = True, progress: bool = False,
+             reaction_timeout: float = 30.0,
              foxglove: int | None = None) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
 
@@ -608,9 +614,11 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             main_ex.add_node(recorder)
         if view is not None:
             (record_ex if fast else main_ex).add_node(view)
-        connected = (lambda: player.publisher.get_subscription_count() >= 2
-                     and ctrl.wheel_commands_pub.get_subscription_count() >= 2
-                     and fake.joint_states_pub.get_subscription_count() >= 2)
+        def connected() -> bool:
+            return (player.publisher.get_subscription_count() >= 2
+                    and ctrl.wheel_commands_pub.get_subscription_count() >= 2
+                    and fake.joint_states_pub.get_subscription_count() >= 2)
+
         spin_until(main_ex, connected, 5.0, 'in-process topic matching')
         if fast:
             spin_until_idle(record_ex, 5.0)

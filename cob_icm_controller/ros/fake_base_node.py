@@ -52,13 +52,13 @@ from collections import deque
 import math
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
-from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import JointTrajectory
 
 from ..core.base import BaseModel, ConfigError, WheelState

@@ -1,5 +1,4 @@
-"""Set points in ros2_control's forward_command_controller form, out of the controller and
-into the fake base.
+"""Set points in ros2_control's forward_command_controller form: controller out, base in.
 
 ``output: forward`` makes icm_controller publish, once per cycle, std_msgs/Float64MultiArray
 on ``steer_controller/commands`` (steering angles, rad, ``steer_joints`` order: a position

@@ -26,12 +26,24 @@ from __future__ import annotations
 
 import math
 
-import foxglove
 from foxglove.channels import FrameTransformsChannel, OdometryChannel, SceneUpdateChannel
 from foxglove.messages import (
-    Color, CubePrimitive, CylinderPrimitive, FrameTransform, FrameTransforms, LinePrimitive,
-    Odometry as FoxgloveOdometry, Point3, Pose, Quaternion, SceneEntity, SceneUpdate,
-    SpherePrimitive, Timestamp, Vector3)
+    Color,
+    CubePrimitive,
+    CylinderPrimitive,
+    FrameTransform,
+    FrameTransforms,
+    LinePrimitive,
+    Odometry as FoxgloveOdometry,
+    Point3,
+    Pose,
+    Quaternion,
+    SceneEntity,
+    SceneUpdate,
+    SpherePrimitive,
+    Timestamp,
+    Vector3,
+)
 from geometry_msgs.msg import Vector3Stamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -39,11 +51,19 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64
 
+import foxglove
+
 from ..core.base import BaseModel
 from ..core.config import base_config
 from ..core.description import BODY_HEIGHT, CASTER_RADIUS, WHEEL_WIDTH
 from ..core.frames import (
-    BASE_FRAME, BODY_LINK, fixed_transforms, joint_transforms, link_name, odom_transform)
+    BASE_FRAME,
+    BODY_LINK,
+    fixed_transforms,
+    joint_transforms,
+    link_name,
+    odom_transform,
+)
 from ..core.icm import icm_to_twist
 from ..core.scene import FAR, icm_point, keep_out_outlines
 from . import convert

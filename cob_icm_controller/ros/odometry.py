@@ -1,5 +1,7 @@
-"""Odometry from the measured wheel states: nav_msgs/Odometry on ``odom`` and, where
-tf2_msgs is importable, the transforms on ``/tf`` and ``/tf_static``.
+"""Odometry from the measured wheel states: ``odom``, and ``/tf`` where tf2_msgs exists.
+
+nav_msgs/Odometry on ``odom``; where tf2_msgs is importable, the transforms on ``/tf`` and
+``/tf_static``.
 
 :class:`OdometryOutput` takes each joint_states message the node has merged (its header
 stamp read from the serialized bytes: the node's subscription is raw), integrates it with
@@ -20,7 +22,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from .. import cdr
 from ..core.base import BaseConfig, BaseModel
 from ..core.frames import (
-    BASE_FRAME, ODOM_FRAME, fixed_transforms, joint_transforms, odom_transform)
+    BASE_FRAME,
+    ODOM_FRAME,
+    fixed_transforms,
+    joint_transforms,
+    odom_transform,
+)
 from ..core.odometry import WheelOdometry
 from . import convert
 

@@ -3,8 +3,8 @@
 Every parameter's name, default, unit, range and meaning are declared once, in
 ``core/parameters.py``; here each is declared to rclpy with a :class:`ParameterDescriptor`
 carrying its description, unit and accepted range (``FloatingPointRange`` /
-``IntegerRange`` for scalars, the constraint in words for arrays).  Values come from ``config/cob3.yaml``
-(``--ros-args --params-file``) or ``-p name:=value``.
+``IntegerRange`` for scalars, the constraint in words for arrays).  Values come from
+``config/cob3.yaml`` (``--ros-args --params-file``) or ``-p name:=value``.
 
 Start-up: :func:`declare` declares a node's parameters one by one and turns rclpy's
 ``InvalidParameterValueException`` / ``InvalidParameterTypeException`` and the core's
@@ -22,7 +22,11 @@ import re
 from typing import Any, Callable, Sequence
 
 from rcl_interfaces.msg import (
-    FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult)
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rclpy.parameter import Parameter

@@ -10,9 +10,10 @@ import time
 from typing import Callable, Iterable, Sequence
 
 import rclpy
-from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.context import Context
+from rclpy.exceptions import InvalidHandle, ParameterException
 from rclpy.executors import Executor, SingleThreadedExecutor
+
 try:
     from rclpy.experimental import EventsExecutor
 except ImportError:            # an rclpy without it: the SingleThreadedExecutor only
@@ -114,6 +115,7 @@ class TimerKeeper:
         self.rescued = 0
 
     def __call__(self) -> None:
+        """Call each timer that is a quarter period or more overdue (looked at every CHECK_NS)."""
         now = time.monotonic_ns()
         if now < self.next_check_ns:
             return
@@ -311,6 +313,7 @@ def undeclared_overrides(node: Node, argv: Sequence[str] = ()) -> list[tuple[str
     file) is not reported; one given to this node by name (``-p``, its own section) is.
     """
     import difflib
+
     from ..core.parameters import NODES
     overrides = getattr(node, '_parameter_overrides', None) or {}
     declared = list(getattr(node, '_parameters', {}) or {})

@@ -4,16 +4,16 @@ from __future__ import annotations
 
 import hashlib
 import os
+from pathlib import Path
 import signal
 import subprocess
 import textwrap
 import time
-from pathlib import Path
 
-import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
+import pytest
 
 from bag_testlib import TOPICS, make_message, sample_stream, write_bag
 from cob_icm_controller.bag import BagError, BagReader, BagWriter, info
@@ -161,9 +161,8 @@ def test_truncated_files_give_their_intact_chunks(valid_file: Path, tmp_path: Pa
 def _chunk_message_count(path: Path, chunk_index: object) -> int:
     """Return how many messages a chunk holds (read with the mcap library)."""
     from mcap.data_stream import ReadDataStream
-    from mcap.records import Chunk
+    from mcap.records import Chunk, Message
     from mcap.stream_reader import breakup_chunk
-    from mcap.records import Message
     with open(path, 'rb') as handle:
         handle.seek(chunk_index.chunk_start_offset + 9)  # type: ignore[attr-defined]
         chunk = Chunk.read(ReadDataStream(handle))

@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-import random
 from pathlib import Path
+import random
 from typing import Any
 
-import pytest
-import yaml
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer as McapWriter
+import pytest
+import yaml
 
 from bag_testlib import TOPICS, assert_same_fields, make_message, sample_stream, write_bag
 from cob_icm_controller.bag import BagError, BagReader, BagWriter, info, message_definition
@@ -125,7 +125,7 @@ def test_mcap_records(bag: Path) -> None:
 
 
 def test_rosbags_reads_every_field(bag: Path, stream: list[tuple[str, str, int, Any]]) -> None:
-    """rosbags (independent) reads the bag; types come from the bag's own schema text."""
+    """Rosbags (independent) reads the bag; types come from the bag's own schema text."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -238,10 +238,15 @@ def test_out_of_order_messages_come_back_sorted(tmp_path: Path) -> None:
 
 
 def test_qos_profile_forms(tmp_path: Path) -> None:
-    """rclpy QoS profiles are stored in rosbag2's version-9 string form."""
+    """Rclpy QoS profiles are stored in rosbag2's version-9 string form."""
     from rclpy.duration import Duration
     from rclpy.qos import (
-        DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy)
+        DurabilityPolicy,
+        HistoryPolicy,
+        LivelinessPolicy,
+        QoSProfile,
+        ReliabilityPolicy,
+    )
     profile = QoSProfile(
         history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL, deadline=Duration(seconds=1, nanoseconds=5),

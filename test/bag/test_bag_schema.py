@@ -6,7 +6,12 @@ import pytest
 
 from bag_testlib import TOPICS
 from cob_icm_controller.bag import (
-    BagError, canonical_type_name, message_class, message_definition, type_hash)
+    BagError,
+    canonical_type_name,
+    message_class,
+    message_definition,
+    type_hash,
+)
 from cob_icm_controller.bag.schema import definition_and_encoding, package_share_directory
 
 SEPARATOR = '=' * 80

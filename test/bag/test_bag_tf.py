@@ -55,16 +55,17 @@ def test_schema_text_is_built_like_any_other() -> None:
     text, encoding = definition_and_encoding(TF_TYPE)
     assert encoding == 'ros2msg'
     assert cdr.EMBEDDED_MSG[TF_TYPE] == TF_MESSAGE_MSG
-    assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80 + '\nMSG: geometry_msgs/TransformStamped\n')
+    assert text.startswith(TF_MESSAGE_MSG + '\n' + '=' * 80
+                           + '\nMSG: geometry_msgs/TransformStamped\n')
     ts, _ = definition_and_encoding('geometry_msgs/msg/TransformStamped')
     assert text.endswith(ts)
     assert 'MSG: geometry_msgs/Quaternion' in text
 
 
 def test_bag_with_tf_reads_back_with_rosbags(tmp_path) -> None:
+    from nav_msgs.msg import Odometry
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
-    from nav_msgs.msg import Odometry
     from sensor_msgs.msg import JointState
 
     base = BaseConfig()
@@ -152,14 +153,14 @@ def test_live_recorder_writes_tf_from_odom_and_joint_states(tmp_path) -> None:
     """The live Recorder with the LiveTf hook: /tf in the bag, decoded by rosbags."""
     import time
 
+    from nav_msgs.msg import Odometry
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
-    from nav_msgs.msg import Odometry
-    from sensor_msgs.msg import JointState
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import Stores, get_typestore
+    from sensor_msgs.msg import JointState
 
     from cob_icm_controller.bag.recorder import Recorder
     from cob_icm_controller.bag.tf import LiveTf

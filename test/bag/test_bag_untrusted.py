@@ -5,9 +5,9 @@ from __future__ import annotations
 import logging
 from pathlib import Path
 
-import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
+import pytest
 
 from bag_testlib import TOPICS, make_message, sample_stream, write_bag
 from cob_icm_controller.bag import BagError, BagReader, info
@@ -60,7 +60,7 @@ def test_schema_text_that_defines_its_type_is_quiet(tmp_path: Path) -> None:
 
 
 def test_crc_failure_in_a_complete_file_is_an_error(tmp_path: Path) -> None:
-    """info reads every chunk: a chunk failing its CRC is a one-line BagError."""
+    """Info reads every chunk: a chunk failing its CRC is a one-line BagError."""
     bag = tmp_path / 'bag'
     write_bag(bag, sample_stream(10), chunk_size=1024)
     mcap_file = bag / 'bag_0.mcap'

@@ -89,7 +89,7 @@ def test_bad_input_in_a_real_process(bad_inputs, command, kind, tmp_path):
 
 
 def test_bad_arguments_are_one_line(tmp_path, capsys):
-    """argparse errors (bad rate, bad remap, missing -o): one line, status 2."""
+    """Argparse errors (bad rate, bad remap, missing -o): one line, status 2."""
     bag = tmp_path / 'x'
     for argv in (['replay', str(bag), '--rate', '0'], ['replay', str(bag), '--remap', 'a'],
                  ['plot', str(bag)], ['record'], ['info']):

@@ -104,6 +104,7 @@ def test_lockstep_nodes_and_recorder_agree_with_the_check(context, tmp_path):
     if not hasattr(lockstep, 'spin_until_idle'):
         pytest.skip('ros.lockstep without spin_until_idle/drain')
     from rclpy.executors import SingleThreadedExecutor
+
     from cob_icm_controller.bag.recorder import Recorder
     from cob_icm_controller.ros.runtime import QOS
     fake = fake_mod.FakeBaseNode(context=context, external_stepping=True,

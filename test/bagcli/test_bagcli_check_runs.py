@@ -8,12 +8,12 @@ changed command is named by its cycle and joint.
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
@@ -238,6 +238,7 @@ class _Probe:
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.signals import SignalHandlerOptions
         from trajectory_msgs.msg import JointTrajectory
+
         from cob_icm_controller.ros.runtime import QOS
         self.context = Context()
         rclpy.init(args=[], context=self.context, domain_id=domain,

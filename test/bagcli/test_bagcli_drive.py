@@ -42,6 +42,7 @@ def _elsewhere_bag(path, vx: float, vy: float, seconds: float):
 def test_replayed_teleop_bag_drives_the_base(context, executor, tmp_path, vx, vy):
     from nav_msgs.msg import Odometry
     from rclpy.node import Node
+
     from cob_icm_controller.ros.controller_node import IcmControllerNode
     from cob_icm_controller.ros.fake_base_node import FakeBaseNode
     bag = _elsewhere_bag(tmp_path / 'teleop', vx, vy, 2.0)

@@ -10,9 +10,9 @@ import pytest
 
 from bagcli_testlib import twist, write_sim_run
 from cob_icm_controller.bag import BagWriter
+from cob_icm_controller.bag.reader import info
 from cob_icm_controller.cli import main
 from cob_icm_controller.cli.bag import format_info
-from cob_icm_controller.bag.reader import info
 
 
 @pytest.fixture(scope='module')

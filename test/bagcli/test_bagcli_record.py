@@ -3,18 +3,18 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import pytest
 
 from bagcli_testlib import REPO_ROOT, spin_until, twist
 from cob_icm_controller.bag import BagError, BagReader
-from cob_icm_controller.cli import main
 from cob_icm_controller.bag.recorder import Recorder
+from cob_icm_controller.cli import main
 
 
 def _rosbags_messages(bag: Path) -> dict[str, list]:

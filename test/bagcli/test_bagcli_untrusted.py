@@ -1,16 +1,17 @@
 """Bags that read but need a word: a schema text that does not define its type, a chunk
-failing its CRC, an unreadable metadata.yaml -- through info, plot and replay --check."""
+failing its CRC, an unreadable metadata.yaml -- through info, plot and replay --check.
+"""
 
 from __future__ import annotations
 
 import logging
 import os
-import shutil
 from pathlib import Path
+import shutil
 
-import pytest
 from mcap.reader import make_reader
 from mcap.writer import Writer as McapWriter
+import pytest
 
 from bagcli_testlib import child_env, run_commands, write_sim_run
 from cob_icm_controller.cli import main
@@ -78,7 +79,7 @@ def test_good_bag_says_nothing(bags: dict[str, Path], tmp_path: Path, capsys, ca
 
 def test_schema_text_of_another_type(bags: dict[str, Path], tmp_path: Path, capsys,
                                      caplog) -> None:
-    """info warns in one line; plot and replay --check refuse in one line (status 1)."""
+    """Info warns in one line; plot and replay --check refuse in one line (status 1)."""
     status, lines = _run(['info', str(bags['wrong schema'])], capsys, caplog)
     assert status == 0 and len(lines) == 1 and lines[0].startswith('warning: '), lines
     assert '/wheel_commands' in lines[0] and 'trajectory_msgs/msg/JointTrajectory' in lines[0]
@@ -134,7 +135,7 @@ def test_info_lists_the_warnings_in_its_report(bags: dict[str, Path], capsys, ca
 
 
 def test_replay_says_each_warning_once(bags: dict[str, Path]) -> None:
-    """replay reads the bag twice (a check before ROS starts, then the player): one line."""
+    """Replay reads the bag twice (a check before ROS starts, then the player): one line."""
     result = run_commands(['replay', str(bags['bad yaml']), '--rate', '20', '--delay', '0'],
                           env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'), timeout=60)
     assert result.returncode == 0, result.stderr

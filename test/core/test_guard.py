@@ -8,8 +8,13 @@ import pytest
 
 from cob_icm_controller.core.base import BaseConfig, ConfigError, WheelCommand, WheelState
 from cob_icm_controller.core.controllers import ControllerConfig
-from cob_icm_controller.core.guard import (DEFAULT_LAG, MAX_STEP, OutputGuard,
-                                           check_loop_stability, loop_stability)
+from cob_icm_controller.core.guard import (
+    DEFAULT_LAG,
+    MAX_STEP,
+    OutputGuard,
+    check_loop_stability,
+    loop_stability,
+)
 from cob_icm_controller.core.potential import PotentialGains
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
@@ -19,14 +24,18 @@ N = BASE.n_wheels
 TOL = 1e-9
 
 
+def _full(v) -> np.ndarray:
+    return np.full(N, float(v)) if np.isscalar(v) else np.array(v, dtype=float)
+
+
 def command(steer_rate=0.0, drive_rate=0.0, steer_angle=0.0, accel=0.0) -> WheelCommand:
-    full = lambda v: np.full(N, float(v)) if np.isscalar(v) else np.array(v, dtype=float)
+    full = _full
     return WheelCommand(full(steer_angle), full(steer_rate), full(accel), np.zeros(N),
                         full(drive_rate), full(accel))
 
 
 def state(steer_rate=0.0, drive_rate=0.0, steer_angle=0.0) -> WheelState:
-    full = lambda v: np.full(N, float(v))
+    full = _full
     return WheelState(full(steer_angle), full(steer_rate), np.zeros(N), full(drive_rate))
 
 

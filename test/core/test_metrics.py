@@ -7,8 +7,14 @@ import pytest
 
 from cob_icm_controller.core.base import BaseConfig, BaseModel
 from cob_icm_controller.core.controllers.common import limit_targets
-from cob_icm_controller.core.metrics import (bang_bang_time, compute_metrics, dwell_times,
-                                             reference_times, settle_summary, settle_times)
+from cob_icm_controller.core.metrics import (
+    bang_bang_time,
+    compute_metrics,
+    dwell_times,
+    reference_times,
+    settle_summary,
+    settle_times,
+)
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 

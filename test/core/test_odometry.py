@@ -3,12 +3,12 @@
 import math
 
 import numpy as np
-import numpy_oracles as oracle
 import pytest
 
 from cob_icm_controller.core.base import BaseConfig, BaseModel, WheelCommand
 from cob_icm_controller.core.odometry import TWIST_VARIANCE_FLOOR, WheelOdometry, integrate_pose
 from cob_icm_controller.core.plant import WheelModulePlant
+import numpy_oracles as oracle
 
 MODEL = BaseModel(BaseConfig())
 

@@ -9,8 +9,12 @@ import pytest
 
 from cob_icm_controller.core.angles import diff
 from cob_icm_controller.core.potential import (
-    PotentialGains, attractive_force, ellipsoidal_distance, repulsive_force,
-    repulsive_potential)
+    PotentialGains,
+    attractive_force,
+    ellipsoidal_distance,
+    repulsive_force,
+    repulsive_potential,
+)
 
 GAINS = PotentialGains()
 SINGLE = np.array([[0.9, 1.28]])

@@ -1,7 +1,7 @@
 """Let the report tests import report_testlib."""
 
-import sys
 from pathlib import Path
+import sys
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:

@@ -7,7 +7,6 @@ These check the data the plotting functions hand to matplotlib (plots/data.py), 
 from __future__ import annotations
 
 import numpy as np
-import numpy_oracles as oracle
 import pytest
 
 from cob_icm_controller.core.angles import diff
@@ -18,6 +17,7 @@ from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 from cob_icm_controller.plots import data
 from cob_icm_controller.plots.figures import plot_sim
+import numpy_oracles as oracle
 
 
 def _steps(segment):
@@ -35,7 +35,7 @@ def assert_drawable(segments):
 
 
 def test_a_path_across_the_wrap_breaks_there():
-    """phi running past +pi to -pi: two segments, neither holding the jump."""
+    """Phi running past +pi to -pi: two segments, neither holding the jump."""
     phi = np.array([2.9, 3.0, 3.1, -3.1, -3.0, -2.9])
     theta = np.linspace(0.1, 0.2, 6)
     segments = data.path_segments(phi, theta)

@@ -6,8 +6,8 @@ import dataclasses
 from pathlib import Path
 
 import numpy as np
-
 from report_testlib import Page, is_png
+
 from cob_icm_controller.cli import main
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.scenarios import make_scenario

@@ -18,8 +18,7 @@ from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros import convert  # noqa: E402
 from cob_icm_controller.ros.controller_node import IcmControllerNode  # noqa: E402
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode  # noqa: E402
-from cob_icm_controller.ros.lockstep import (  # noqa: E402
-    LockstepDriver, controller_settled, spin_until_idle)
+from cob_icm_controller.ros.lockstep import LockstepDriver, controller_settled, spin_until_idle  # noqa: E402
 from cob_icm_controller.ros.runtime import QOS  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[2]

@@ -1,5 +1,6 @@
 """Bad input on every topic and parameter: the nodes stay up, the base stays within its
-limits, every event is counted in diagnostics and logged at most once a second."""
+limits, every event is counted in diagnostics and logged at most once a second.
+"""
 
 from __future__ import annotations
 

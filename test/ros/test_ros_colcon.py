@@ -33,7 +33,7 @@ def _colcon() -> Path:
 
 @pytest.fixture(scope='module')
 def install(tmp_path_factory) -> Path:
-    """colcon build a copy of the package into a workspace of its own; return install/."""
+    """Colcon build a copy of the package into a workspace of its own; return install/."""
     colcon = _colcon()
     ws = tmp_path_factory.mktemp('colcon_ws')
     shutil.copytree(REPO, ws / 'src' / PACKAGE, ignore=COPY_IGNORE)

@@ -306,7 +306,8 @@ def test_close_ramps_the_base_to_rest_within_limits(rig):
 
 def test_a_second_call_of_the_same_cycle_is_refused_and_counted(rig):
     """An executor's late call of a cycle already run (EventsExecutor + TimerKeeper under a
-    flood) must not step the core twice: no second command, counted in diagnostics."""
+    flood) must not step the core twice: no second command, counted in diagnostics.
+    """
     r = rig(WATCH)
     r.tap.twist('cmd_vel', 0.5, 0.0, 0.0)
     r.run_for(0.5)

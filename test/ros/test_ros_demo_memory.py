@@ -1,5 +1,6 @@
 """The demo's long-run machinery: bounded memory (spills, their read-back), its own VmRSS
-measurement, and the /clock resend that keeps lockstep going when a node missed a /clock."""
+measurement, and the /clock resend that keeps lockstep going when a node missed a /clock.
+"""
 
 from __future__ import annotations
 
@@ -16,7 +17,7 @@ from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 
 from cob_icm_controller.ros import demo
-from cob_icm_controller.ros.demo import _by_stamp, ClockResend, rss_mib, RssMonitor, Spill
+from cob_icm_controller.ros.demo import ClockResend, RssMonitor, Spill, _by_stamp, rss_mib
 from cob_icm_controller.ros.runtime import QOS
 
 

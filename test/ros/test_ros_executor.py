@@ -1,7 +1,8 @@
 """The executors run_main can spin nodes on (runtime.make_executor): rclpy's EventsExecutor
 (the default) and the SingleThreadedExecutor ($COB_ICM_EXECUTOR=single).  With each, real
 nodes exchange messages, a parameter change rebuilds the controller's timer, the stop flag
-(SIGINT / SIGTERM) ends run_main cleanly, and the console scripts stop on a signal."""
+(SIGINT / SIGTERM) ends run_main cleanly, and the console scripts stop on a signal.
+"""
 
 from __future__ import annotations
 
@@ -26,8 +27,16 @@ from trajectory_msgs.msg import JointTrajectory
 from cob_icm_controller.ros.controller_node import IcmControllerNode
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode
 from cob_icm_controller.ros.runtime import (
-    EXECUTOR_ENV, EXECUTORS, QOS, LogThrottle, RunContext, command_line_parameters,
-    executor_kind, make_executor, run_main)
+    EXECUTOR_ENV,
+    EXECUTORS,
+    QOS,
+    LogThrottle,
+    RunContext,
+    command_line_parameters,
+    executor_kind,
+    make_executor,
+    run_main,
+)
 from ros_testlib import CONFIG, Tap, cob3, wait_for
 
 BIN = Path(sys.executable).parent
@@ -153,7 +162,8 @@ class _Flooded(Node):
 @pytest.mark.parametrize('kind', KINDS)
 def test_run_main_keeps_a_timer_running_under_a_message_flood(monkeypatch, kind):
     """Messages arrive faster than their callback goes (3 kHz against 1 ms each) for 2 s:
-    the 20 Hz timer still runs (on the EventsExecutor through runtime.TimerKeeper)."""
+    the 20 Hz timer still runs (on the EventsExecutor through runtime.TimerKeeper).
+    """
     import threading
     monkeypatch.setenv(EXECUTOR_ENV, kind)
     made, stop, sent = [], threading.Event(), [0]
@@ -254,8 +264,9 @@ def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, mon
 # ------------------------------------------------- what the faster cycle must keep
 def test_joint_feedback_update_values_is_a_merge_by_name():
     """The per-name-list index gives what a dict merge gives: any order, subset, repeats."""
-    from cob_icm_controller.core.feedback import JointFeedback
     import numpy as np
+
+    from cob_icm_controller.core.feedback import JointFeedback
     steer = ['s0', 's1', 's2', 's3']
     drive = ['d0', 'd1', 'd2', 'd3']
     rng = random.Random(4)
@@ -283,10 +294,12 @@ def test_joint_feedback_update_values_is_a_merge_by_name():
 
 def test_topics_subscribed_late_get_every_cycle_from_then_on(context):
     """icm_state, icm_target, cmd_vel_active and diagnostics are built only for a subscriber:
-    one that comes later gets each cycle, stamped as that cycle's wheel_commands."""
+    one that comes later gets each cycle, stamped as that cycle's wheel_commands.
+    """
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import TwistStamped, Vector3Stamped
     from rclpy.executors import SingleThreadedExecutor
+
     from cob_icm_controller.ros import convert
 
     executor = SingleThreadedExecutor(context=context)

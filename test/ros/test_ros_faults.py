@@ -1,5 +1,6 @@
 """Faults: a node dies or restarts, messages are lost or late; the base stays within its
-limits, the controller says so in diagnostics, wheel_slip tells what the wheels really do."""
+limits, the controller says so in diagnostics, wheel_slip tells what the wheels really do.
+"""
 
 from __future__ import annotations
 
@@ -17,7 +18,11 @@ from cob_icm_controller.ros import convert
 from cob_icm_controller.ros.controller_node import IcmControllerNode
 from cob_icm_controller.ros.fake_base_node import FakeBaseNode
 from cob_icm_controller.ros.lockstep import (
-    LockstepDriver, controller_settled, spin_until, spin_until_idle)
+    LockstepDriver,
+    controller_settled,
+    spin_until,
+    spin_until_idle,
+)
 from ros_testlib import cob3
 
 BASE = BaseConfig()

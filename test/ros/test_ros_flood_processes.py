@@ -29,7 +29,7 @@ from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, cob3, Tap, wait_for
+from ros_testlib import CONFIG, Tap, cob3, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent

@@ -58,7 +58,7 @@ def test_controller_odometry_agrees_with_the_fake_base_over_fig8(rig):
 
 
 def test_robot_description_is_latched_and_names_the_joints(rig, executor, context):
-    r = rig({})
+    rig({})
     from rclpy.node import Node
     late = Node('late_listener', context=context)       # subscribes after publication
     got = []

@@ -1,6 +1,7 @@
 """Separate processes: icm_controller and fake_base from their console scripts, driven by
 Twist from this test's process; teleop_keyboard on a pseudo-terminal.  Own ROS_DOMAIN_ID,
-discovery on localhost only."""
+discovery on localhost only.
+"""
 
 from __future__ import annotations
 
@@ -15,12 +16,12 @@ import sys
 import time
 
 from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
 import pytest
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
-from nav_msgs.msg import Odometry
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert

@@ -1,5 +1,6 @@
 """Parameters: declared with descriptors and ranges, read from cob3.yaml, validated at start
-and at runtime, refused with one line naming the parameter."""
+and at runtime, refused with one line naming the parameter.
+"""
 
 from __future__ import annotations
 

@@ -12,7 +12,8 @@ from cob_icm_controller.ros.demo import run_demo
 
 def test_tempo_multi_point_commands_through_fake_base_match_the_core(tmp_path):
     """icm_controller publishes several points a cycle, fake_base follows them: the same
-    slip and settling as the core's closed loop (which the wheels agreeing make small)."""
+    slip and settling as the core's closed loop (which the wheels agreeing make small).
+    """
     result = run_demo('fig8', duration=2.5, controller='tempo', out=tmp_path, fast=True,
                       record=False)
     m = result.metrics

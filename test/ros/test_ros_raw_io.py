@@ -16,8 +16,8 @@ import random
 import numpy as np
 import pytest
 from rclpy.parameter import Parameter
-from rosbags.typesys import Stores, get_typestore
 from rclpy.serialization import deserialize_message, serialize_message
+from rosbags.typesys import Stores, get_typestore
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -237,7 +237,8 @@ def test_cheap_clock_is_the_node_clock_simulated_or_not(context, executor):
 
 def test_joint_states_before_the_first_clock_are_not_taken_for_old(context, executor):
     """On simulated time a JointState before any /clock has no receive time; stamped 0 it
-    read as half a second old at the first cycle: a spurious "joint_states lost"."""
+    read as half a second old at the first cycle: a spurious "joint_states lost".
+    """
     ctrl = IcmControllerNode(context=context, overrides={**cob3('icm_controller'),
                                                          'use_sim_time': True})
     tap = Tap(context, {}, use_sim_time=False)

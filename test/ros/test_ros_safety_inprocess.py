@@ -1,5 +1,6 @@
 """In one process (lockstep on simulated time): a rate change while driving, gains the
-discrete loop cannot take, JointStates that are too big or name a joint twice."""
+discrete loop cannot take, JointStates that are too big or name a joint twice.
+"""
 
 from __future__ import annotations
 
@@ -37,7 +38,9 @@ def steps_from_measured(tap, since: int) -> float:
 
 def test_a_slow_rate_set_while_driving_never_steps_the_braked_wheels(rig):
     r = rig(WATCH, controller={'controller': 'sphere'})
-    drive = lambda t: r.tap.twist('cmd_vel', 0.6, 0.0, 0.0)
+    def drive(t):
+        r.tap.twist('cmd_vel', 0.6, 0.0, 0.0)
+
     r.run_for(2.0, each_step=drive)
     r.flush()
     n = len(r.tap.got['wheel_commands'])

@@ -1,7 +1,8 @@
 """Between processes: a frozen controller, a second controller, signals, a foreign or
 missing /clock, a flood of huge JointStates.  icm_controller and fake_base run from their
 console scripts; this test's process drives, watches and misbehaves.  Own ROS_DOMAIN_ID,
-discovery on localhost only."""
+discovery on localhost only.
+"""
 
 from __future__ import annotations
 
@@ -14,23 +15,22 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
+import rclpy
+from rclpy.context import Context
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rclpy.parameter_client import AsyncParameterClient
 from rclpy.serialization import serialize_message
+from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
+from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixtures
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.core.base import BaseConfig
 from cob_icm_controller.core.guard import DEFAULT_LAG
 from cob_icm_controller.ros import convert
 from ros_testlib import CONFIG, Tap, wait_for
-from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixtures
-
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.parameter import Parameter
-from rclpy.parameter_client import AsyncParameterClient
-from rclpy.signals import SignalHandlerOptions
 
 pytestmark = pytest.mark.multiprocess
 BASE = BaseConfig()

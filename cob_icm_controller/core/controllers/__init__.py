@@ -4,8 +4,8 @@ from __future__ import annotations
 
 from .common import Controller, ControllerConfig, RhoControl
 from .direct import DirectController
-from .paper import PaperController
 from .gains import SphereGains
+from .paper import PaperController
 from .sphere import SphereController
 from .tempo import TempoController
 

@@ -8,9 +8,9 @@ import numpy as np
 
 from ..base import BaseModel, ConfigError, WheelCommand, WheelState, _check_range
 from ..icm import twist_norm
+from ..parameters import bounds as _bounds, default as _default
 from ..potential import PotentialGains
 from .gains import SphereGains
-from ..parameters import bounds as _bounds, default as _default
 
 
 @dataclass(frozen=True)

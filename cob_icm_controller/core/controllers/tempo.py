@@ -131,7 +131,8 @@ class TempoController(Controller):
 
     def _sample(self, t: float):
         """Return the plan at ``t``: (X, X_dot, angle, steer rate, steer accel, drive rate,
-        drive accel), lists."""
+        drive accel), lists.
+        """
         n = self.model.n
         for kind, data, start, end in self._segments:
             if t < end:
@@ -160,7 +161,8 @@ class TempoController(Controller):
     def _wheel_terms(self, line, s):
         """Yield per wheel (direction, beta', beta'', D, D') at s: the axis velocity (or the
         direction it leaves or reaches zero along), the steering angle's first two
-        derivatives in s, the drive rate at rest of the path and its derivative."""
+        derivatives in s, the drive rate at rest of the path and its derivative.
+        """
         x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, base, *_ = line
         h, r, dw, d = self.h, self._r, self._dw, self._d
         w = (x0[2] + s * (xa[2] + s * xb[2])) / d
@@ -210,7 +212,8 @@ class TempoController(Controller):
 
     def _coefficients(self, line, s):
         """Return (cap, terms) at s: the rate cap on sigma and per motor (alpha, gamma, b,
-        limit) of accel = alpha sigma^2 + gamma sigma + b sigma_dot."""
+        limit) of accel = alpha sigma^2 + gamma sigma + b sigma_dot.
+        """
         h = self.h
         cap = math.inf
         terms = []
@@ -229,7 +232,8 @@ class TempoController(Controller):
 
     def _feasible_cap(self, cap, terms):
         """Return the largest sigma <= cap at which some sigma_dot meets every motor's
-        acceleration limit (bisection: the feasible sigmas form an interval from 0)."""
+        acceleration limit (bisection: the feasible sigmas form an interval from 0).
+        """
         if cap == math.inf:
             cap = 1e3
         lo, hi = self._bounds(terms, cap)
@@ -262,7 +266,8 @@ class TempoController(Controller):
 
     def _passes(self, coeffs, caps, sigma0, ds):
         """Return sigma on the grid: the backward pass from rest at the end and the forward
-        pass from sigma0, each as hard as the limits at the point it starts a cell from."""
+        pass from sigma0, each as hard as the limits at the point it starts a cell from.
+        """
         bounds = self._bounds
         m = len(caps) - 1
         # the classic passes: backward from rest at the end decelerating as hard as the
@@ -302,7 +307,8 @@ class TempoController(Controller):
     def _plan_line(self, x0, x1, angle, sigma0, x0_dot=None):
         """Plan the path from twist x0 to x1: straight, or (given the twist's rate of change
         x0_dot and sigma0 > 0) the quadratic leaving x0 along x0_dot / sigma0, so that every
-        wheel's steering and drive rates go on without a jump."""
+        wheel's steering and drive rates go on without a jump.
+        """
         n = self.model.n
         if x0_dot is not None and sigma0 > 0.0:
             xa = [v / sigma0 for v in x0_dot]
@@ -359,7 +365,8 @@ class TempoController(Controller):
 
     def _from_rest(self, angle, rate, target_x, start):
         """Return the segments of a start from rest at ``start`` (s): the wheels turned at
-        rest to the line's directions, then the line; and the angles at its end."""
+        rest to the line's directions, then the line; and the angles at its end.
+        """
         vx, vy = self._axis(target_x)
         goals = []
         for i, a in enumerate(angle):
@@ -380,7 +387,8 @@ class TempoController(Controller):
 
     def _continuing(self, x, xd, target_x, angle):
         """Plan the path to target_x that leaves the twist x at its rate xd (see
-        :meth:`_plan_line`); sigma0 from the chord, lowered where the limits need it."""
+        :meth:`_plan_line`); sigma0 from the chord, lowered where the limits need it.
+        """
         chord = math.sqrt(sum((a - b) ** 2 for a, b in zip(x, target_x)))
         speed = math.sqrt(sum(v * v for v in xd))
         if speed < 1e-9:
