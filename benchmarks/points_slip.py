@@ -1,6 +1,8 @@
-"""Slip against points per cycle: the tempo controller's commands of 1 point (the state at
-the cycle's start and its acceleration), 2 (start and end: one quintic a cycle), 3 and 6
-points (every 10 ms, the fake base's step) per cycle, on the same runs.
+"""Slip against trajectory points per cycle, on the same runs.
+
+The tempo controller's commands of 1 point (the state at the cycle's start and its
+acceleration), 2 (start and end: one quintic a cycle), 3 and 6 points (every 10 ms, the fake
+base's step) per cycle.
 
 Run: ./run python benchmarks/points_slip.py [--random-duration S]
 Prints one Markdown table row per (scenario, points): max and RMS slip (m/s), the plant's

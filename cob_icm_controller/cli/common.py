@@ -10,6 +10,8 @@ import argparse
 import json
 import math
 
+from ..errors import CliError  # noqa: F401 - the subcommand modules take it from here
+
 
 def float_arg(text: str) -> float:
     """Return a float (argparse type)."""

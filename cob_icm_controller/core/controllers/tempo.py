@@ -130,8 +130,9 @@ class TempoController(Controller):
         return [x[0] - w * y for y in self._ys], [x[1] + w * xx for xx in self._xs]
 
     def _sample(self, t: float):
-        """Return the plan at ``t``: (X, X_dot, angle, steer rate, steer accel, drive rate,
-        drive accel), lists.
+        """Return the plan at ``t`` as lists.
+
+        The lists are X, X_dot, angle, steer rate, steer accel, drive rate, drive accel.
         """
         n = self.model.n
         for kind, data, start, end in self._segments:
@@ -159,12 +160,14 @@ class TempoController(Controller):
         return self._on_line(data, s, sigma, sig_dot)
 
     def _wheel_terms(self, line, s):
-        """Yield per wheel (direction, beta', beta'', D, D') at s: the axis velocity (or the
-        direction it leaves or reaches zero along), the steering angle's first two
-        derivatives in s, the drive rate at rest of the path and its derivative.
+        """Yield per wheel (direction, beta', beta'', D, D') at s.
+
+        These are the axis velocity (or the direction it leaves or reaches zero along), the
+        steering angle's first two derivatives in s, the drive rate at rest of the path and
+        its derivative.
         """
         x0, xa, xb, ux, uy, vx0, vy0, avx, avy, bvx, bvy, sign, base, *_ = line
-        h, r, dw, d = self.h, self._r, self._dw, self._d
+        r, dw, d = self._r, self._dw, self._d
         w = (x0[2] + s * (xa[2] + s * xb[2])) / d
         w1 = (xa[2] + 2.0 * s * xb[2]) / d
         for i in range(len(sign)):
@@ -211,8 +214,10 @@ class TempoController(Controller):
         return x, xd, angle, rate, acc, drive, dacc
 
     def _coefficients(self, line, s):
-        """Return (cap, terms) at s: the rate cap on sigma and per motor (alpha, gamma, b,
-        limit) of accel = alpha sigma^2 + gamma sigma + b sigma_dot.
+        """Return (cap, terms) at s.
+
+        The rate cap on sigma, and per motor (alpha, gamma, b, limit) of
+        accel = alpha sigma^2 + gamma sigma + b sigma_dot.
         """
         h = self.h
         cap = math.inf
@@ -231,8 +236,9 @@ class TempoController(Controller):
         return cap, terms
 
     def _feasible_cap(self, cap, terms):
-        """Return the largest sigma <= cap at which some sigma_dot meets every motor's
-        acceleration limit (bisection: the feasible sigmas form an interval from 0).
+        """Return the largest sigma <= cap at which every motor's acceleration can be met.
+
+        Bisection: the feasible sigmas form an interval from 0.
         """
         if cap == math.inf:
             cap = 1e3
@@ -265,8 +271,10 @@ class TempoController(Controller):
         return lo, hi
 
     def _passes(self, coeffs, caps, sigma0, ds):
-        """Return sigma on the grid: the backward pass from rest at the end and the forward
-        pass from sigma0, each as hard as the limits at the point it starts a cell from.
+        """Return sigma on the grid.
+
+        The backward pass from rest at the end and the forward pass from sigma0, each as hard
+        as the limits at the point it starts a cell from.
         """
         bounds = self._bounds
         m = len(caps) - 1
@@ -305,9 +313,11 @@ class TempoController(Controller):
         return out
 
     def _plan_line(self, x0, x1, angle, sigma0, x0_dot=None):
-        """Plan the path from twist x0 to x1: straight, or (given the twist's rate of change
-        x0_dot and sigma0 > 0) the quadratic leaving x0 along x0_dot / sigma0, so that every
-        wheel's steering and drive rates go on without a jump.
+        """Plan the path from twist x0 to x1.
+
+        Straight, or (given the twist's rate of change x0_dot and sigma0 > 0) the quadratic
+        leaving x0 along x0_dot / sigma0, so that every wheel's steering and drive rates go
+        on without a jump.
         """
         n = self.model.n
         if x0_dot is not None and sigma0 > 0.0:
@@ -345,7 +355,6 @@ class TempoController(Controller):
         ds = 1.0 / m
         coeffs = [self._coefficients(line, s) for s in s_grid]
         caps = [self._feasible_cap(cap, terms) for cap, terms in coeffs]
-        bounds = self._bounds
 
         for _ in range(8):
             sig = self._passes(coeffs, caps, sigma0, ds)
@@ -364,8 +373,9 @@ class TempoController(Controller):
         return line, t_grid[-1]
 
     def _from_rest(self, angle, rate, target_x, start):
-        """Return the segments of a start from rest at ``start`` (s): the wheels turned at
-        rest to the line's directions, then the line; and the angles at its end.
+        """Return the segments of a start from rest at ``start`` (s), and the end angles.
+
+        The wheels are turned at rest to the line's directions, then the line follows.
         """
         vx, vy = self._axis(target_x)
         goals = []
@@ -386,8 +396,9 @@ class TempoController(Controller):
                 ('line', line, align_end, align_end + duration)]
 
     def _continuing(self, x, xd, target_x, angle):
-        """Plan the path to target_x that leaves the twist x at its rate xd (see
-        :meth:`_plan_line`); sigma0 from the chord, lowered where the limits need it.
+        """Plan the path to target_x that leaves the twist x at its rate xd.
+
+        See :meth:`_plan_line`; sigma0 from the chord, lowered where the limits need it.
         """
         chord = math.sqrt(sum((a - b) ** 2 for a, b in zip(x, target_x)))
         speed = math.sqrt(sum(v * v for v in xd))
