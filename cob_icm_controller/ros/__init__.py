@@ -14,7 +14,7 @@ import sys as _sys
 #: import on (rclpy and the messages take a moment to import; Python's default SIGINT
 #: handler would end the process there with a KeyboardInterrupt traceback)
 EXECUTABLES = ('icm_controller', 'fake_base', 'teleop_keyboard', 'teleop_joy',
-               'scenario_player')
+               'scenario_player', 'foxglove_view')
 
 
 class EarlyStop:

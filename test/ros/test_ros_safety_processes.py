@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import os
 import signal
-import subprocess
-import sys
 import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -179,26 +177,32 @@ def test_signals_during_the_ramp_still_end_in_rest(watch, processes):
     assert list(ramp[-1].points[0].velocities) == [0.0] * 8
 
 
-@pytest.fixture(scope='module')
-def interpreter_start() -> float:
-    """Return how long this machine takes, now, to start Python and import the package.
+def wait_for_rclpy_loaded(proc, timeout: float = 30.0) -> None:
+    """Wait until the process has loaded rclpy's extension (after the package's first import).
 
-    Before that import a signal meets the interpreter itself, which no program can guard
-    (a KeyboardInterrupt in its site import); the package is safe from its first import on.
+    Before the package is imported a signal meets the interpreter itself, which no program
+    can guard (a KeyboardInterrupt in its own imports); from the package's first import on
+    the node notes it, and rclpy is imported after that.
     """
-    t0 = time.monotonic()
-    subprocess.run([sys.executable, '-c', 'import cob_icm_controller.ros'], check=True,
-                   capture_output=True, timeout=60)
-    return time.monotonic() - t0
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            with open(f'/proc/{proc.pid}/maps') as maps:
+                if '_rclpy_pybind11' in maps.read():
+                    return
+        except FileNotFoundError:
+            raise AssertionError(f'the process ended first: {output(proc)}') from None
+        time.sleep(0.005)
+    raise AssertionError('rclpy never loaded')
 
 
 @pytest.mark.parametrize('after', [0.0, 0.2, 0.5])
 def test_a_signal_during_start_up_ends_the_node_without_a_traceback(domain, processes,
-                                                                    interpreter_start, after):
+                                                                    after):
     for exe in ('icm_controller', 'fake_base'):
         proc = processes(exe, *PARAMS)
-        # the moment of the signal, after the package's first import, is the parameter
-        time.sleep(interpreter_start + after)
+        wait_for_rclpy_loaded(proc)
+        time.sleep(after)          # the moment of the signal is the test's parameter
         proc.send_signal(signal.SIGINT)
         proc.wait(timeout=20.0)
         text = output(proc)
