@@ -87,7 +87,7 @@ from ..core.guard import OutputGuard, check_loop_stability, continuity_break, fr
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .cycle_log import CycleLog
-from .forward import ForwardOutput, output_mode
+from .forward import DRIVE_TOPIC, STEER_TOPIC, ForwardOutput, output_mode
 from .odometry import OdometryOutput
 from .scene import SceneOutput
 from .sources import CommandInputs, source_types
@@ -408,16 +408,20 @@ class IcmControllerNode(Node):
         self.diagnostics_pub = self.create_publisher(DiagnosticArray, 'diagnostics', QOS)
         self.cycle_log = CycleLog(self, s.base.steer_joints, s.base.drive_joints)
         # output: forward publishes forward_command_controller arrays instead of wheel_commands
-        self.forward_output = (ForwardOutput(self, QOS)
+        self.source_id = source_id(self)
+        self.forward_output = (ForwardOutput(self, QOS, self.source_id, s.base.n_wheels)
                                if build_or_raise(output_mode, values) == 'forward' else None)
         self.odometry_output = OdometryOutput(self, s.base, s.model, QOS)
         self.scene_output = SceneOutput(self, s.base, s.model, QOS, float(values['a']),
                                         float(values['b']))
-        self.source_id = source_id(self)
         self._build_messages()
         self.timer = self.create_timer(1.0 / s.rate_hz, self._on_cycle)
-        self.watch = GraphClockWatch(self, ('wheel_commands',),
-                                     on_change=self._on_watch_change)
+        # the base's command topics: this node writes wheel_commands (both modes) and, with
+        # output: forward, the forward topics; any other writer is another controller
+        forward = (STEER_TOPIC, DRIVE_TOPIC)
+        self.watch = GraphClockWatch(
+            self, ('wheel_commands', *(forward if self.forward_output else ())),
+            others=() if self.forward_output else forward, on_change=self._on_watch_change)
         self._guard = ParameterGuard(self, CONTROLLER, build_settings, self._apply_settings)
         self.get_logger().info(
             f'{s.controller} controller at {s.rate_hz:g} Hz; sources '

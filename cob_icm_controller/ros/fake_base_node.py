@@ -8,7 +8,9 @@ Topics (relative names; QoS reliable, volatile, depth 10):
   there): the first heard, until it has been silent for ``command_timeout``; commands of
   any other are refused, counted (``second_source_refused``) and named in the diagnostics
   at ERROR.  It also takes std_msgs/Float64MultiArray on ``steer_controller/commands`` and
-  ``drive_controller/commands`` (:mod:`.forward`; these carry no header, so no source lock);
+  ``drive_controller/commands`` (:mod:`.forward`), their source named by the layout's
+  label: one source is followed over both forms (a trajectory and a forward controller at
+  once is a second source too);
 * publishes sensor_msgs/JointState on ``joint_states`` (eight joints, position and
   velocity), nav_msgs/Odometry on ``fake_base/odom`` (its ground truth; ``odom_frame`` ->
   ``base_frame``, pose integrated from the forward-kinematics twist) and std_msgs/Float64
@@ -171,7 +173,7 @@ class FakeBaseNode(Node):
                                                      self._on_command, QOS)
         # ros2_control's forward-command form: steer_controller/ and drive_controller/commands
         self._forward = ForwardInput(self, n, QOS, self._on_forward_command, self._forward_now,
-                                     self._refuse_command)
+                                     self._refuse_command, self._accept_source)
         self.joint_states_pub = self.create_publisher(JointState, 'joint_states', QOS)
         self.odom_pub = self.create_publisher(Odometry, 'fake_base/odom', QOS)
         self.slip_pub = self.create_publisher(Float64, 'wheel_slip', QOS)
@@ -195,15 +197,21 @@ class FakeBaseNode(Node):
         self.get_logger().info(f'{n} wheel modules at {s.rate_hz:g} Hz ({mode})')
 
     # ----------------------------------------------------------------- callbacks
-    def _on_command(self, msg: JointTrajectory) -> None:
+    def _accept_source(self, source: str, topic: str) -> bool:
+        """Return whether to take a command of ``source`` (one source over all forms)."""
         lock = self._source_lock
-        if not lock.accept(msg.header.frame_id, self.get_clock().now().nanoseconds):
-            self.last_refusal = (f'wheel_commands of a second source {lock.refused_source!r}'
-                                 f' (following {lock.source!r}; publishers: '
-                                 f'{self._command_writers()})')
-            if self._throttle('second source'):
-                self.get_logger().error(f'refused {self.last_refusal} '
-                                        f'({lock.refused} refused so far)')
+        if lock.accept(source, self.get_clock().now().nanoseconds):
+            return True
+        self.last_refusal = (f'{topic} of a second source {lock.refused_source!r}'
+                             f' (following {lock.source!r}; publishers: '
+                             f'{self._command_writers()})')
+        if self._throttle('second source'):
+            self.get_logger().error(f'refused {self.last_refusal} '
+                                    f'({lock.refused} refused so far)')
+        return False
+
+    def _on_command(self, msg: JointTrajectory) -> None:
+        if not self._accept_source(msg.header.frame_id, 'wheel_commands'):
             return
         base = self.settings.base
         try:
@@ -246,10 +254,11 @@ class FakeBaseNode(Node):
                                       f'so far)')
 
     def _command_writers(self) -> str:
-        """Return the nodes publishing on wheel_commands, by namespace and name."""
-        infos = self.get_publishers_info_by_topic(self._command_sub.topic_name)
-        return ', '.join(sorted(f'{i.node_namespace.rstrip("/")}/{i.node_name}'
-                                for i in infos)) or 'none'
+        """Return the nodes publishing commands (either form), by namespace and name."""
+        topics = [self._command_sub.topic_name] + [sub.topic_name for sub in self._forward.subs]
+        infos = [i for topic in topics for i in self.get_publishers_info_by_topic(topic)]
+        return ', '.join(sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}'
+                                 for i in infos})) or 'none'
 
     def _lost(self) -> bool:
         """Draw whether the next message is lost (drop_probability)."""
@@ -364,7 +373,7 @@ class FakeBaseNode(Node):
         self._reported = counts
         if new[3]:
             level, message = (DiagnosticStatus.ERROR,
-                              f'{new[3]} wheel_commands refused: {self.last_refusal}')
+                              f'{new[3]} commands refused: {self.last_refusal}')
         elif new[0]:
             level, message = (DiagnosticStatus.WARN,
                               f'{new[0]} wheel_commands refused, last: {self.last_refusal}')

@@ -5,7 +5,8 @@ time stands still) and reports, each as a log line at the change and as a list o
 the node puts in its diagnostics:
 
 * another publisher on a topic the node must be the only writer of (``wheel_commands``:
-  two controllers would fight over one base);
+  two controllers would fight over one base), or any on a topic of the same base the node
+  does not write (the forward-command topics of a trajectory controller);
 * more than one publisher on ``/clock`` while the node runs on simulated time;
 * no ``/clock`` advancing for ``clock_timeout`` s of wall time on simulated time (the
   controller's cycle timer, on that clock, then never fires);
@@ -28,9 +29,12 @@ class GraphClockWatch:
     """Watch the publishers of some topics and the node clock, once per ``period`` s."""
 
     def __init__(self, node: Node, own_topics: tuple[str, ...], *, period: float = 0.25,
-                 clock_timeout: float = 1.0,
+                 clock_timeout: float = 1.0, others: tuple[str, ...] = (),
                  on_change: Callable[[bool], None] | None = None) -> None:
         """Start the steady-clock timer.
+
+        ``own_topics``: topics the node writes, one other publisher there is a problem;
+        ``others``: topics the node does not write, any publisher there is one.
 
         ``on_change(changed)`` is called at each look while there are problems and when they
         change (``changed`` True then), so that a node whose cycle stands still can still
@@ -38,6 +42,7 @@ class GraphClockWatch:
         """
         self.node = node
         self.own_topics = own_topics
+        self.others = others
         self.clock_timeout = clock_timeout
         self.on_change = on_change
         self.problems: list[str] = []
@@ -72,10 +77,11 @@ class GraphClockWatch:
         """Look once; log what appeared or went away."""
         node = self.node
         problems = []
-        for name in self.own_topics:
+        for name, own in [(name, 1) for name in self.own_topics] + [(name, 0) for name in
+                                                                    self.others]:
             count = node.count_publishers(self._topic(name))
-            if count > 1:
-                problems.append(f'{count - 1} other publisher(s) on {self._topic(name)}: '
+            if count > own:
+                problems.append(f'{count - own} other publisher(s) on {self._topic(name)}: '
                                 f'another controller drives this base')
         sim_time = node.get_clock().ros_time_is_active
         now = node.get_clock().now().nanoseconds
