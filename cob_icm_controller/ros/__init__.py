@@ -2,7 +2,7 @@
 
 Everything here imports rclpy; the control core (``cob_icm_controller.core``) never does.
 One module per executable (``controller_node``, ``fake_base_node``, ``teleop_keyboard``,
-``teleop_joy``, ``scenario_player``), each with one ``Node`` subclass and ``main(args=None)``;
+``teleop_joy``, ``scenario_player``, ``live_view``), each with one ``Node`` subclass and ``main(args=None)``;
 ``demo`` runs the controller, the fake base and the scenario player in one process.
 """
 
@@ -14,7 +14,7 @@ import sys as _sys
 #: import on (rclpy and the messages take a moment to import; Python's default SIGINT
 #: handler would end the process there with a KeyboardInterrupt traceback)
 EXECUTABLES = ('icm_controller', 'fake_base', 'teleop_keyboard', 'teleop_joy',
-               'scenario_player')
+               'scenario_player', 'foxglove_view')
 
 
 class EarlyStop:

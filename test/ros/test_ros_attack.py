@@ -1,8 +1,11 @@
 """Attacks from outside on the one-controller-per-base rule in ros2_control's forward form:
 two icm_controller processes writing forward commands to one fake_base, and a trajectory
-and a forward controller at once.  Own ROS_DOMAIN_ID, discovery on localhost only."""
+and a forward controller at once; signals during foxglove_view's start-up.  Own ROS_DOMAIN_ID, discovery on localhost only."""
 
 from __future__ import annotations
+
+import signal
+import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
@@ -104,3 +107,17 @@ def test_a_trajectory_controller_beside_a_forward_one_is_an_error_for_both(
              what="fake_base refusing the trajectory controller's wheel_commands")
     assert any(level == ERROR and 'another controller' in message for level, message, _ in
                statuses(tap, 'diagnostics', '/icm_controller: ICM control'))
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_foxglove_view_ends_on_a_signal_during_start_up_without_a_traceback(
+        domain, processes, sig):  # noqa: F811
+    # the moment of the signal (while rclpy and the Foxglove SDK are still importing) is
+    # what the test is about: a fixed delay, not a condition to wait for
+    proc = processes('foxglove_view', *PARAMS, '-p', 'port:=0')
+    time.sleep(0.6)
+    proc.send_signal(sig)
+    proc.wait(timeout=20.0)
+    text = output(proc)
+    assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, text
+    assert proc.returncode == 0, text
