@@ -202,10 +202,12 @@ class FakeBaseNode(Node):
         lock = self._source_lock
         if lock.accept(source, self.get_clock().now().nanoseconds):
             return True
-        self.last_refusal = (f'{topic} of a second source {lock.refused_source!r}'
-                             f' (following {lock.source!r}; publishers: '
-                             f'{self._command_writers()})')
+        # the graph is looked up at most once a second: a flood of refused commands
+        # must not cost a graph query each
         if self._throttle('second source'):
+            self.last_refusal = (f'{topic} of a second source {lock.refused_source!r}'
+                                 f' (following {lock.source!r}; publishers: '
+                                 f'{self._command_writers()})')
             self.get_logger().error(f'refused {self.last_refusal} '
                                     f'({lock.refused} refused so far)')
         return False
