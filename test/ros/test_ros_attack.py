@@ -4,6 +4,8 @@ and a forward controller at once; signals during foxglove_view's start-up.  Own 
 
 from __future__ import annotations
 
+import os
+import random
 import signal
 import time
 
@@ -14,7 +16,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from ros_testlib import CONFIG, Tap, wait_for
-from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixtures
+from test_ros_multiprocess import output, processes  # noqa: F401 - fixtures
 
 import rclpy
 from rclpy.context import Context
@@ -25,6 +27,17 @@ pytestmark = pytest.mark.multiprocess
 ERROR = DiagnosticStatus.ERROR
 PARAMS = ('--ros-args', '--params-file', str(CONFIG))
 FORWARD = ('-p', 'output:=forward')
+
+
+@pytest.fixture
+def domain(monkeypatch):
+    """Return a ROS_DOMAIN_ID of this test's own, outside the other multi-process tests'
+    120-220 (a stray controller of a parallel run on the same host would be a second
+    source here); discovery on localhost for everyone."""
+    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(221, 232)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain_id
 
 
 @pytest.fixture
