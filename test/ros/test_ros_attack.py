@@ -1,6 +1,7 @@
 """Attacks from outside on the one-controller-per-base rule in ros2_control's forward form:
 two icm_controller processes writing forward commands to one fake_base, and a trajectory
-and a forward controller at once; signals during foxglove_view's start-up.  Own ROS_DOMAIN_ID, discovery on localhost only."""
+and a forward controller at once; signals during foxglove_view's start-up.  Own
+ROS_DOMAIN_ID, discovery on localhost only."""
 
 from __future__ import annotations
 
