@@ -307,7 +307,8 @@ def cmd_plot(args: Any) -> int:
     if not os.access(existing, os.W_OK | os.X_OK):
         raise _cli_error(f"cannot write to '{out}': permission denied")
     # the run is read before anything is written: a bad bag leaves no output behind
-    written = plot_bag(bag, out, config=args.config, namespace=args.namespace)
+    written = plot_bag(bag, out, config=args.config, namespace=args.namespace,
+                       measured=args.measured)
     for path in written:
         print(path)
     return 0
@@ -443,6 +444,9 @@ def register(subparsers: Any) -> None:
     p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.add_argument('--namespace', default=None, metavar='NS', help='namespace of the recorded run')
+    p.add_argument('--measured', action='store_true',
+                   help='also draw the measured ICM from joint_states (default: the '
+                   "controller's only)")
     p.set_defaults(func=cmd_plot)
 
     p = subparsers.add_parser('info', help='topics, types, counts and duration of a bag',

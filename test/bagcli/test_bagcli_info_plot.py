@@ -89,6 +89,21 @@ def test_plot_writes_the_papers_figures(sim_bag, tmp_path, capsys):
     assert {p: p.read_bytes() for p in path.iterdir()} == before      # the bag is untouched
 
 
+def test_plot_measured_adds_the_measured_icm_to_8a_and_8b(sim_bag, tmp_path, capsys):
+    """--measured draws the joint_states ICM into 8a and 8b; the other figures are unchanged."""
+    path, _ = sim_bag
+    figures = {}
+    for name, extra in (('plain', []), ('again', []), ('measured', ['--measured'])):
+        assert main(['plot', str(path), '-o', str(tmp_path / name), *extra]) == 0
+        figures[name] = {Path(p).name: Path(p).read_bytes()
+                         for p in capsys.readouterr().out.split()}
+    assert figures['plain'] == figures['again']          # the same run draws the same bytes
+    plain, measured = figures['plain'], figures['measured']
+    assert sorted(measured) == sorted(plain)
+    changed = sorted(name for name in plain if measured[name] != plain[name])
+    assert changed == ['fig8a_icm_path.png', 'fig8b_setpoints.png']
+
+
 def test_plot_arrays_follow_the_recorded_run(sim_bag):
     """load_run maps joints by name and samples at the cycle stamps: the sim's own arrays."""
     from cob_icm_controller.bag.runlog import load_run
