@@ -154,12 +154,14 @@ def draw_fig8a(ax, model, gains, run: dict, measured: bool = False, path_key: st
         draw_path(ax, m[:, 1], m[:, 2], **{**MEASURED, 'ls': '--'})
     for mark in data.target_marks(run['t'], run['target']):
         ax.plot(mark.phi, mark.theta, 'o', color='tab:red', ms=5)
-        # labels stay inside the axes: left of a mark near phi = pi, below one near the top
+        # labels stay inside the axes: left of a mark near phi = pi, below one near the top;
+        # a white box keeps a label readable where the path runs through it
         dx = -6 if mark.phi > 2.4 else 5
         dy = -12 if mark.theta > 1.2 else 4
         ax.annotate(mark.label, (mark.phi, mark.theta), textcoords='offset points',
                     xytext=(dx, dy), ha='right' if dx < 0 else 'left', color='tab:red',
-                    fontsize=10, fontweight='bold')
+                    fontsize=10, fontweight='bold', zorder=5,
+                    bbox=dict(boxstyle='round,pad=0.1', fc='white', ec='none', alpha=0.85))
 
 
 def _shade(ax, spans) -> None:
