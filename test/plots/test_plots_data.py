@@ -98,10 +98,15 @@ def test_measured_icm_is_undefined_below_the_rho_floor():
 
 
 def _wheels_for(model, twist):
-    """Wheel states (K, N) that move the base with each twist: steering still, drives rolling."""
-    angle, _ = model.steer_angles(model.axis_velocity(twist), np.zeros((len(twist), model.n)))
+    """Wheel states (K, N) that move the base with each translation: steering still, drives
+    rolling at the axis speed (no rotation, so each contact point moves with its axis)."""
+    assert np.all(np.asarray(twist)[:, 2] == 0)
+    u = model.axis_velocity(twist)
+    angle = np.arctan2(u[..., 1], u[..., 0])
     rate = np.zeros_like(angle)
-    return angle, rate, model.drive_rates(twist, angle, rate)
+    drive = np.hypot(u[..., 0], u[..., 1]) / model.r
+    np.testing.assert_allclose(model.forward(angle, rate, drive)[0], twist, atol=1e-12)
+    return angle, rate, drive
 
 
 def test_influence_spans_cover_exactly_the_samples_inside_r0():
