@@ -98,8 +98,10 @@ def test_measured_icm_is_undefined_below_the_rho_floor():
 
 
 def _wheels_for(model, twist):
-    """Wheel states (K, N) that move the base with each translation: steering still, drives
-    rolling at the axis speed (no rotation, so each contact point moves with its axis)."""
+    """Wheel states (K, N) that move the base with each translation (steering still).
+
+    Without rotation each contact point moves with its axis: the drives roll at axis speed.
+    """
     assert np.all(np.asarray(twist)[:, 2] == 0)
     u = model.axis_velocity(twist)
     angle = np.arctan2(u[..., 1], u[..., 0])
