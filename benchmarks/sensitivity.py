@@ -118,9 +118,9 @@ def markdown(table: list[dict], names=COLUMNS) -> str:
         cells = []
         for n in names:
             mean, spread, count = e[n]
-            digits = 3 if n in ('min_icm_d', 'min_r_IS', 'settled_fraction', 'settle_ratio',
-                                'restricted_settle_time', 'median_settle_time',
-                                'reference_settle_time') else 2
+            digits = (4 if n in ('settled_fraction', 'restricted_settle_time') else
+                      3 if n in ('min_icm_d', 'min_r_IS', 'settle_ratio', 'median_settle_time',
+                                 'reference_settle_time') else 2)
             cell = f'{mean:.{digits}f} ± {spread:.{digits}f}' if count else '—'
             if 0 < count < e['seeds']:
                 cell += f' ({count})'
