@@ -92,6 +92,18 @@ def path_segments(phi, theta, max_step: float = MAX_STEP) -> list[np.ndarray]:
     return segments
 
 
+def path_length(phi, theta) -> float:
+    """Return the length (rad, wrapped phi) of the lines :func:`path_segments` draws.
+
+    Zero for a path that only jumps between held points (the direct controller's commanded
+    ICM): it draws nothing visible, so its figure gets no legend entry for it.
+    """
+    total = 0.0
+    for seg in path_segments(phi, theta):
+        total += float(np.hypot(diff(seg[1:, 0], seg[:-1, 0]), np.diff(seg[:, 1])).sum())
+    return total
+
+
 def influence(icm_phi_theta, model: BaseModel, gains: PotentialGains) -> np.ndarray:
     """Return per sample the smallest r_IS (eq 17, ellipse units) to any singular point."""
     x = np.asarray(icm_phi_theta, dtype=float)

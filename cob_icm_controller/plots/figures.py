@@ -134,8 +134,9 @@ def fig8a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label:
     """Fig. 8a: the ICM path in the (phi, theta) plane with the targets a, b, c, ..."""
     fig, ax = plt.subplots(figsize=(7, 4.6))
     draw_fig8a(ax, model, gains, run, measured)
-    handles = plane_legend_handles() + [Line2D([], [], color='tab:blue', lw=1.5,
-                                               label='controller ICM')]
+    handles = plane_legend_handles()
+    if data.path_length(run['icm'][:, 1], run['icm'][:, 2]) > 0:
+        handles.append(Line2D([], [], color='tab:blue', lw=1.5, label='controller ICM'))
     if measured and run.get('measured') is not None:
         handles.append(Line2D([], [], **{**MEASURED, 'ls': '--'}, label='measured ICM'))
     handles.append(Line2D([], [], marker='o', ls='', color='tab:red', label='target'))

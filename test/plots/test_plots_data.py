@@ -60,6 +60,16 @@ def test_undefined_samples_break_the_path_and_are_not_drawn():
     assert_drawable(segments)
 
 
+def test_path_length_counts_only_drawn_lines():
+    """A path of held points joined by jumps draws nothing; a ramp draws its own length."""
+    held = np.repeat([[0.0, 0.2], [2.0, 1.0], [-1.0, -1.2]], 5, axis=0)
+    assert data.path_length(held[:, 0], held[:, 1]) == 0.0
+    phi = np.linspace(0.0, 0.6, 13)
+    assert data.path_length(phi, np.zeros(13)) == pytest.approx(0.6)
+    wrapped = np.array([3.0, 3.1, -3.1, -3.0])
+    assert data.path_length(wrapped, np.zeros(4)) == pytest.approx(0.2)
+
+
 @pytest.fixture(scope='module')
 def random_runs():
     """Return 60 s random runs of the three controllers (each through flips and wraps)."""
