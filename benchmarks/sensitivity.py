@@ -21,7 +21,8 @@ a new target every 0.5 s) for every k_nu in {3, 4, 5, 6}, d_max in {0.5, 1, 2} m
   median of None, fewer than half the targets settled, is left out of its mean).
 
 ``--runs FILE`` appends every finished run to FILE as one JSON line and skips the runs FILE
-already holds, so an interrupted study resumes where it stopped; ``--partial`` prints the
+already holds, so an interrupted study resumes where it stopped; the runs go seed by seed,
+so a study stopped early has every setting with its first seeds.  ``--partial`` prints the
 table of what FILE holds without running anything.
 """
 
@@ -169,7 +170,9 @@ def main() -> int:
             itertools.product(K_NU, D_MAX, RHO, SEEDS[:args.seeds])]
     done = read_runs(args.runs) if args.runs else {}
     rows = {g[:4]: done[g] for g in grid if g in done}
-    todo = [] if args.partial else [g for g in grid if g not in done]
+    # seed by seed: a study stopped early has every setting with its first seeds
+    todo = [] if args.partial else sorted((g for g in grid if g not in done),
+                                          key=lambda g: (g[3], g[:3]))
     t0 = time.perf_counter()
     if todo:
         print(f'sensitivity: {len(rows)} of {len(grid)} runs already in {args.runs}, '
