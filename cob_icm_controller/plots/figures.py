@@ -134,8 +134,9 @@ def fig8a(path: Path, model: BaseModel, gains: PotentialGains, run: dict, label:
     """Fig. 8a: the ICM path in the (phi, theta) plane with the targets a, b, c, ..."""
     fig, ax = plt.subplots(figsize=(7, 4.6))
     draw_fig8a(ax, model, gains, run, measured)
-    handles = plane_legend_handles() + [Line2D([], [], color='tab:blue', lw=1.5,
-                                               label='controller ICM')]
+    handles = plane_legend_handles()
+    if data.path_length(run['icm'][:, 1], run['icm'][:, 2]) > 0:
+        handles.append(Line2D([], [], color='tab:blue', lw=1.5, label='controller ICM'))
     if measured and run.get('measured') is not None:
         handles.append(Line2D([], [], **{**MEASURED, 'ls': '--'}, label='measured ICM'))
     handles.append(Line2D([], [], marker='o', ls='', color='tab:red', label='target'))
@@ -154,12 +155,14 @@ def draw_fig8a(ax, model, gains, run: dict, measured: bool = False, path_key: st
         draw_path(ax, m[:, 1], m[:, 2], **{**MEASURED, 'ls': '--'})
     for mark in data.target_marks(run['t'], run['target']):
         ax.plot(mark.phi, mark.theta, 'o', color='tab:red', ms=5)
-        # labels stay inside the axes: left of a mark near phi = pi, below one near the top
+        # labels stay inside the axes: left of a mark near phi = pi, below one near the top;
+        # a white box keeps a label readable where the path runs through it
         dx = -6 if mark.phi > 2.4 else 5
         dy = -12 if mark.theta > 1.2 else 4
         ax.annotate(mark.label, (mark.phi, mark.theta), textcoords='offset points',
                     xytext=(dx, dy), ha='right' if dx < 0 else 'left', color='tab:red',
-                    fontsize=10, fontweight='bold')
+                    fontsize=10, fontweight='bold', zorder=5,
+                    bbox=dict(boxstyle='round,pad=0.1', fc='white', ec='none', alpha=0.85))
 
 
 def _shade(ax, spans) -> None:

@@ -17,7 +17,6 @@ from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 from cob_icm_controller.plots import data
 from cob_icm_controller.plots.figures import plot_sim
-import numpy_oracles as oracle
 
 
 def _steps(segment):
@@ -61,6 +60,16 @@ def test_undefined_samples_break_the_path_and_are_not_drawn():
     assert_drawable(segments)
 
 
+def test_path_length_counts_only_drawn_lines():
+    """A path of held points joined by jumps draws nothing; a ramp draws its own length."""
+    held = np.repeat([[0.0, 0.2], [2.0, 1.0], [-1.0, -1.2]], 5, axis=0)
+    assert data.path_length(held[:, 0], held[:, 1]) == 0.0
+    phi = np.linspace(0.0, 0.6, 13)
+    assert data.path_length(phi, np.zeros(13)) == pytest.approx(0.6)
+    wrapped = np.array([3.0, 3.1, -3.1, -3.0])
+    assert data.path_length(wrapped, np.zeros(4)) == pytest.approx(0.2)
+
+
 @pytest.fixture(scope='module')
 def random_runs():
     """Return 60 s random runs of the three controllers (each through flips and wraps)."""
@@ -99,11 +108,17 @@ def test_measured_icm_is_undefined_below_the_rho_floor():
 
 
 def _wheels_for(model, twist):
-    """Wheel states (K, N) that move the base with each twist: steering still, drives rolling."""
-    angle, _ = oracle.steer_angles(model, model.axis_velocity(twist),
-                                  np.zeros((len(twist), model.n)))
+    """Wheel states (K, N) that move the base with each translation (steering still).
+
+    Without rotation each contact point moves with its axis: the drives roll at axis speed.
+    """
+    assert np.all(np.asarray(twist)[:, 2] == 0)
+    u = model.axis_velocity(twist)
+    angle = np.arctan2(u[..., 1], u[..., 0])
     rate = np.zeros_like(angle)
-    return angle, rate, oracle.drive_rates(model, twist, angle, rate)
+    drive = np.hypot(u[..., 0], u[..., 1]) / model.r
+    np.testing.assert_allclose(model.forward(angle, rate, drive)[0], twist, atol=1e-12)
+    return angle, rate, drive
 
 
 def test_influence_spans_cover_exactly_the_samples_inside_r0():

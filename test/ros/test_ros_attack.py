@@ -1,7 +1,8 @@
 """Attacks from outside on the one-controller-per-base rule in ros2_control's forward form:
 two icm_controller processes writing forward commands to one fake_base, and a trajectory
 and a forward controller at once; signals during foxglove_view's start-up.  Own
-ROS_DOMAIN_ID, discovery on localhost only."""
+ROS_DOMAIN_ID, discovery on localhost only.
+"""
 
 from __future__ import annotations
 
@@ -13,16 +14,15 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
-from ros_testlib import CONFIG, Tap, wait_for
-from test_ros_multiprocess import output, processes  # noqa: F401 - fixtures
-
 import rclpy
 from rclpy.context import Context
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+from test_ros_multiprocess import output, processes  # noqa: F401 - fixtures
+
+from ros_testlib import CONFIG, Tap, wait_for
 
 pytestmark = pytest.mark.multiprocess
 ERROR = DiagnosticStatus.ERROR
@@ -34,7 +34,8 @@ FORWARD = ('-p', 'output:=forward')
 def domain(monkeypatch):
     """Return a ROS_DOMAIN_ID of this test's own, outside the other multi-process tests'
     120-220 (a stray controller of a parallel run on the same host would be a second
-    source here); discovery on localhost for everyone."""
+    source here); discovery on localhost for everyone.
+    """
     domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(221, 232)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
