@@ -1,15 +1,16 @@
-"""Slip against points per cycle: the tempo controller's commands of 1 point (the state at
-the cycle's start and its acceleration), 2 (start and end: one quintic a cycle), 3 and 6
-points (every 10 ms, the fake base's step) per cycle, on the same runs.
+"""Slip against points per command: the sphere controller on `random` with 1 point a cycle
+(one constant-acceleration segment per motor) and with its twist path sampled at 2, 3, 5
+and 10 points a cycle (quintics between them in the plant).
 
-Run: ./run python benchmarks/points_slip.py [--random-duration S]
-Prints one Markdown table row per (scenario, points): max and RMS slip (m/s), the plant's
-clipped steps, settled fraction and settle ratio.
+Run: ./run python benchmarks/points_slip.py [--duration S] [--points 1,2,3,5,10]
+Prints one Markdown table row per points count: max and RMS slip (m/s), rate violations,
+the plant's clipped steps, settled fraction, settle ratio and the run's wall time.
 """
 
 import argparse
+import dataclasses
 
-from cob_icm_controller.core.controllers.tempo import TempoController
+from cob_icm_controller.core.controllers import ControllerConfig
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 
@@ -17,18 +18,23 @@ from cob_icm_controller.core.sim import simulate
 def main() -> None:
     """Print the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--random-duration', type=float, default=60.0)
+    parser.add_argument('--duration', type=float, default=600.0)
+    parser.add_argument('--scenario', default='random')
+    parser.add_argument('--points', default='1,2,3,5,10')
     args = parser.parse_args()
-    print('| scenario | points per message | max_slip m/s | rms_slip m/s | clipped steps | '
-          'settled | settle_ratio |')
-    print('|---|---|---|---|---|---|---|')
-    for name, duration in (('fig8', None), ('random', args.random_duration)):
-        for points in (0, 1, 2, 5):
-            TempoController.points = points
-            m = simulate(make_scenario(name, duration), 'tempo').metrics
-            print(f'| {name} | {points + 1} | {m["max_slip"]:.2e} | '
-                  f'{m["rms_slip"]:.2e} | {m["plant_clipped_steps"]} | '
-                  f'{m["settled_fraction"]:.3f} | {m["settle_ratio"]:.2f} |', flush=True)
+    print('| points per command | max_slip m/s | rms_slip m/s | steer / drive violations | '
+          'plant clipped steps | settled | settle_ratio | wall s |')
+    print('|---|---|---|---|---|---|---|---|')
+    for points in (int(p) for p in args.points.split(',')):
+        config = ControllerConfig()
+        config = dataclasses.replace(config,
+                                     sphere=dataclasses.replace(config.sphere, points=points))
+        m = simulate(make_scenario(args.scenario, args.duration), 'sphere',
+                     controller_config=config).metrics
+        print(f'| {points} | {m["max_slip"]:.2e} | {m["rms_slip"]:.2e} | '
+              f'{m["steer_rate_violations"]} / {m["drive_rate_violations"]} | '
+              f'{m["plant_clipped_steps"]} | {m["settled_fraction"]:.3f} | '
+              f'{m["settle_ratio"]:.3f} | {m["wall_time"]:.1f} |', flush=True)
 
 
 if __name__ == '__main__':

@@ -161,6 +161,14 @@ class WheelModulePlant:
             if rows and not tfs > rows[-1][0]:
                 raise ValueError('wheel command points must ascend in time_from_start')
             rows.append((tfs, angle, rate, accel))
+        self.command_rows(rows, with_accel)
+
+    def command_rows(self, rows, with_accel: bool = True) -> None:
+        """Do :meth:`command_points` for points given as rows of floats.
+
+        Each row is ``(time_from_start, angles, rates, accels)``, the lists over the motors
+        (steering, then drive) and the times ascending; the caller vouches for that.
+        """
         if not rows:
             raise ValueError('wheel command without points')
         start = self.time + self.config.delay

@@ -117,6 +117,7 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
         step_lists, command_values, advance_values = (ctrl.step_lists, plant.command_values,
                                                       plant.advance_values)
         icm_values, debug_values = ctrl.icm_values, ctrl.debug_values
+        point_rows, command_rows = getattr(ctrl, 'point_rows', None), plant.command_rows
         width = 6 * n + 3 + 6
         pack = struct.Struct(f'{width}d').pack
         packed = bytearray()
@@ -139,7 +140,11 @@ def simulate(scenario: Scenario, controller: str = 'paper', *,
     for k in range(k_total):
         if fast:
             values = step_lists(target_rows[k])
-            command_values(*values)
+            rows = point_rows() if point_rows is not None else None
+            if rows is None:
+                command_values(*values)
+            else:                   # a command of several points
+                command_rows(rows)
             if k in capture:
                 p_angle, p_rate, p_drive_rate = _advance_capturing(
                     plant, dt, capture[k], start_states)

@@ -19,22 +19,31 @@ targets = st.tuples(st.floats(0.0, 1.5), st.floats(-math.pi, math.pi),
 
 
 def _check_limits(cfg: BaseConfig, commands) -> None:
-    steer = np.array([c.steer_rate for c in commands])
-    drive = np.array([c.drive_rate for c in commands])
-    steer_acc = np.array([c.steer_accel for c in commands])
-    drive_acc = np.array([c.drive_accel for c in commands])
+    points = [p for c in commands for p in (c, *c.later)]
+    steer = np.array([c.steer_rate for c in points])
+    drive = np.array([c.drive_rate for c in points])
+    steer_acc = np.array([c.steer_accel for c in points])
+    drive_acc = np.array([c.drive_accel for c in points])
     eps = 1 + 1e-9
     assert np.all(np.abs(steer) <= cfg.max_steer_rate * eps)
     assert np.all(np.abs(drive) <= cfg.max_drive_rate * eps)
     assert np.all(np.abs(steer_acc) <= cfg.max_steer_accel * eps)
     assert np.all(np.abs(drive_acc) <= cfg.max_drive_accel * eps)
-    # each segment ends where the next begins: the accelerations are the real rate changes
-    assert np.allclose(steer[:-1] + steer_acc[:-1] * DT, steer[1:], atol=1e-9)
-    assert np.allclose(drive[:-1] + drive_acc[:-1] * DT, drive[1:], atol=1e-9)
-    # and in angle: a plant that follows each segment never sees a jump it must clip
-    angle = np.array([c.steer_angle for c in commands])
-    assert np.allclose(angle[:-1] + (steer[:-1] + 0.5 * steer_acc[:-1] * DT) * DT, angle[1:],
-                       atol=1e-9)
+    # each command ends where the next begins: a plant that follows them never sees a jump
+    # it must clip (a one-point command's end is its segment a cycle on, a several-point
+    # command's its last point, due when the next takes effect)
+    for a, b in zip(commands, commands[1:]):
+        if a.later:
+            end = a.later[-1]
+            assert end.time_from_start == pytest.approx(DT)
+            angle, rate, drive_rate = end.steer_angle, end.steer_rate, end.drive_rate
+        else:
+            angle = a.steer_angle + (a.steer_rate + 0.5 * a.steer_accel * DT) * DT
+            rate = a.steer_rate + a.steer_accel * DT
+            drive_rate = a.drive_rate + a.drive_accel * DT
+        assert np.allclose(angle, b.steer_angle, atol=1e-9)
+        assert np.allclose(rate, b.steer_rate, atol=1e-9)
+        assert np.allclose(drive_rate, b.drive_rate, atol=1e-9)
 
 
 def _drive(base: BaseConfig, sequence, start: WheelState | None = None, timeout_at=None):

@@ -17,7 +17,7 @@ import pytest
 from cob_icm_controller.core.base import BaseModel
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import make_controller
-from cob_icm_controller.core.controllers.sphere import LANDING_BLEND, _exp
+from cob_icm_controller.core.controllers.sphere import _exp
 from cob_icm_controller.core.plant import WheelModulePlant
 from cob_icm_controller.core.scenarios import make_scenario
 import numpy_oracles as oracle
@@ -168,7 +168,7 @@ class _Reference:
         k = 2.0 / dt
         a = k * qb
         yb_pred = basis.T @ y_pred
-        c = LANDING_BLEND
+        c = ctrl._blend
         w_0 = (1.0 - c) * self.trapezoid_rates(psi_pred) + c * (qb @ yb_pred)
         z_0 = _ref_least_squares(a, self.w_s - w_0)
         z_d = 0.5 * dt * (y_d - yb_pred)
@@ -200,7 +200,8 @@ class _Reference:
             if np.all(rates >= exact_lo) and np.all(rates <= exact_hi):
                 break
             lam *= 0.5
-        psi_new = self.psi + 0.5 * (self.w_s + w_s_new) * dt
+        # several points a cycle: the wheels land on the new ICM's angles exactly
+        psi_new = psi_geo if c == 1.0 else self.psi + 0.5 * (self.w_s + w_s_new) * dt
         turning = min(1.0, math.sqrt(float(y_d @ y_d)) / 0.5)
         room = ctrl.d_max_rate * (1.0 - (1.0 - ctrl.gains.headroom) * turning)
         base_d = rho * g_n + h * w_s_new

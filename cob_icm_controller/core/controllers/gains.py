@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from ..base import _check_range
+from ..base import ConfigError, _check_range
 from ..parameters import bounds as _bounds, default as _default
 
 
@@ -34,12 +34,18 @@ class SphereGains:
     flip_reach: float = _default('sphere_flip_reach')
     flip_speed: float = _default('sphere_flip_speed')
     margin: float = _default('sphere_margin')
+    # trajectory points per command: 1 is one constant-acceleration segment per motor and
+    # cycle; more sample the cycle's twist path, so the wheels agree while the ICM moves
+    points: int = _default('sphere_points')
 
     def __post_init__(self) -> None:
         """Validate every value."""
         # ranges: core/parameters.py; the influence radius also exceeds the keep-out radius
         for name in ('k_att', 'v_max', 'clearance', 'push', 'margin', 'k_near', 'headroom',
-                     'turn_share', 'flip_margin', 'flip_reach', 'flip_speed'):
+                     'turn_share', 'flip_margin', 'flip_reach', 'flip_speed', 'points'):
             _check_range(f'sphere_{name}', getattr(self, name), *_bounds(f'sphere_{name}'))
+        if self.points != int(self.points):
+            raise ConfigError(f'parameter sphere_points must be a whole number, '
+                              f'got {self.points!r}')
         _, high, _ = _bounds('sphere_influence')
         _check_range('sphere_influence', self.influence, self.clearance, high, low_open=True)

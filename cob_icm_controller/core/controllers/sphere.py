@@ -205,6 +205,16 @@ def _clip_window(values, rates, step, limit):
 LANDING_BLEND = 0.5
 
 
+#: the twist path's accelerations are checked at this many equal steps a cycle at least
+CHECK_STEPS = 5
+#: a path whose accelerations exceed a limit is planned again with the acceleration
+#: windows narrowed to what the excess asks, by this factor more, at most this many times
+#: and never below MIN_WINDOW of their width
+NARROW = 1.02
+REPLANS = 4
+MIN_WINDOW = 0.05
+
+
 def _least_squares(a0, a1, b):
     """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1; zero if degenerate.
 
@@ -254,6 +264,15 @@ class SphereController(FastPathMixin, Controller):
         self._choice = (0.0, self._n)
         self.clipped_cycles = 0
         self.infeasible_cycles = 0
+        #: trajectory points per command: 1 is one constant-acceleration segment per motor
+        #: and cycle; more sample the cycle's one twist path at equal steps (positions,
+        #: rates and accelerations), which a joint-trajectory follower interpolates
+        self.points = int(round(self.gains.points))
+        self._exact = self.points > 1
+        self._blend = 1.0 if self._exact else LANDING_BLEND
+        self._point_rows = None
+        self._steer_accel_limit, self._drive_accel_limit = c.max_steer_accel, c.max_drive_accel
+        self._s_scale = self._d_scale = 1.0     # the acceleration windows' narrowing
 
     # ------------------------------------------------------------------ state
     n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
@@ -294,6 +313,12 @@ class SphereController(FastPathMixin, Controller):
                             self.d_max_rate).tolist()
         self._drive_angle = measured.drive_angle.astype(float).tolist()
         self.aligning = err > FIT_TOLERANCE
+        if self._exact and not self.aligning:
+            # the ICM velocity that best explains the steering rates, so that the twist
+            # path starts where the wheels are going
+            qb, _, basis_rows, _, _, _ = self._geometry(self._n, False)
+            fit = np.linalg.lstsq(np.asarray(qb), np.array(self._w_s), rcond=None)[0]
+            self._n_dot = (basis_rows @ fit).tolist()
         self.rho_control.rho = abs(self.rho)
         self.last = WheelCommand(self.psi, self.w_s, np.zeros(model.n),
                                  self.drive_angle, self.w_d, np.zeros(model.n))
@@ -460,10 +485,27 @@ class SphereController(FastPathMixin, Controller):
         n_pred = _exp(n, n_dot, dt)
         plan = self._plan(n_pred, n_dot, rho_t, n_t)
         n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, plan[1])], dt)
+        start = (n_pred, n_dot)
         if _dot(n_true, n_pred) < math.cos(2e-3):
             # the field was asked at the wrong place: ask it where the ICM will be
+            start = (n_true, plan[1])
             plan = self._plan(n_true, plan[1], rho_t, n_t)
-        self._emit(*plan)
+        if not self._exact:
+            self._emit(*plan)
+            return
+        # the limits bound each wheel's mean acceleration over the cycle; along the path
+        # it varies: where it exceeds a limit somewhere, plan again with narrower windows
+        for _ in range(REPLANS):
+            rows, steer, drive = self._path_points(*plan)
+            if steer >= 1.0 and drive >= 1.0:
+                break
+            self._s_scale = min(self._s_scale, steer / NARROW)
+            self._d_scale = min(self._d_scale, drive / NARROW)
+            plan = self._plan(*start, rho_t, n_t)
+        else:
+            rows, steer, drive = self._path_points(*plan)
+        self._s_scale = self._d_scale = 1.0
+        self._emit(*plan, rows=rows)
 
     def _geometry(self, n, with_gb=True):
         """Return (qb, basis, basis_rows, psi, g, gb) of the ICM n.
@@ -523,7 +565,7 @@ class SphereController(FastPathMixin, Controller):
         k = 2.0 / dt
         a = k * qb                                         # steer rates per displacement
         yb_pred = [_dot(e1, y_pred), _dot(e2, y_pred)]
-        c = LANDING_BLEND
+        c = self._blend
         qy, = _products(qb, [yb_pred])
         w_0 = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_pred), qy)]
         a0, a1 = zip(*a.tolist())
@@ -538,8 +580,8 @@ class SphereController(FastPathMixin, Controller):
         need = max(abs(x) for x in g_yd)
         if need * abs(rho_t) > turn:
             rho_t = math.copysign(turn / need, rho_t)
-        s_lo, s_hi = _rate_window(w_s, self.s_acc * dt, self.s_max)
-        d_lo, d_hi = _rate_window(w_d, self.d_acc * dt, self.d_max_rate)
+        s_lo, s_hi = _rate_window(w_s, self._s_scale * self.s_acc * dt, self.s_max)
+        d_lo, d_hi = _rate_window(w_d, self._d_scale * self.d_acc * dt, self.d_max_rate)
         rho = self.rho
         # 1. the ICM displacement, rho held
         a_z0, step_s = _products(a, [z_0, dz])
@@ -570,7 +612,10 @@ class SphereController(FastPathMixin, Controller):
                     and all(r <= b for r, b in zip(rates, exact_hi))):
                 break
             lam *= 0.5
-        psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
+        if self._exact:
+            psi_new = psi_geo        # several points a cycle: the wheels land exactly
+        else:
+            psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
@@ -593,8 +638,13 @@ class SphereController(FastPathMixin, Controller):
         w_d_new = [rho_new * x + h * y for x, y in zip(g_n, w_s_new)]
         return n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new
 
-    def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new) -> None:
-        """Command the segment from the plan's current wheel state to the new one (lists)."""
+    def _emit(self, n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new,
+              rows=None) -> None:
+        """Command the segment from the plan's current wheel state to the new one (lists).
+
+        With ``rows`` (:meth:`_path_points`) the command is those points, the cycle's twist
+        path sampled; otherwise it is one constant-acceleration segment per motor.
+        """
         dt = self.dt
         w_s, w_d = self._w_s, self._w_d
         # limits hold for every command, whatever the planning achieved
@@ -606,15 +656,181 @@ class SphereController(FastPathMixin, Controller):
                 w_s_new = w_s_clipped
                 psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
         drive_angle = self._drive_angle
-        self._set_last_values((self._psi, w_s, [(x - y) / dt for x, y in zip(w_s_new, w_s)],
-                               drive_angle, w_d, [(x - y) / dt for x, y in zip(w_d_new, w_d)]))
-        self._drive_angle = [a + 0.5 * (x + y) * dt for a, x, y in zip(drive_angle, w_d, w_d_new)]
+        if rows is not None and not clipped:
+            self._point_rows = rows
+            count = self.model.n
+            _, angle, rate, accel = rows[0]
+            self._set_last_values((angle[:count], rate[:count], accel[:count],
+                                   angle[count:], rate[count:], accel[count:]))
+            self._drive_angle = rows[-1][1][count:]
+        else:
+            self._point_rows = None
+            self._set_last_values((self._psi, w_s,
+                                   [(x - y) / dt for x, y in zip(w_s_new, w_s)], drive_angle,
+                                   w_d, [(x - y) / dt for x, y in zip(w_d_new, w_d)]))
+            self._drive_angle = [a + 0.5 * (x + y) * dt
+                                 for a, x, y in zip(drive_angle, w_d, w_d_new)]
         self._psi, self._w_s, self._w_d = psi_new, w_s_new, w_d_new
         self._n, self._n_dot, self.rho = n_next, n_dot_new, float(rho_new)
         self.rho_control.rho = abs(self.rho)
         self._update_angles()
         # np.linalg.norm of a vector is the square root of its dot product
         self._set_debug_values((0.0, 0.0, 0.0, 0.0, math.sqrt(_dot(n_dot_new, n_dot_new)), 0.0))
+
+    def _path_points(self, n1, m1, rho1, psi1, w_s1, w_d1) -> tuple:
+        """Return the cycle's twist path sampled at ``points`` equal steps, as plant rows.
+
+        The ICM runs along ``p / |p|`` with ``p`` the cubic Hermite curve (in R^3) from the
+        present ICM and its velocity to ``n1`` and ``m1``; rho goes linearly to ``rho1``.
+        Every wheel's state is that of the one twist at each sample: the steering angle is
+        the direction of ``A_i p`` (the axis velocity, linear in ``p``), its rate and
+        acceleration the derivatives of that direction, the drive rate eq 11 with the
+        coupling, the drive angle the integral of the rate (Hermite's rule, exact for a
+        cubic rate).  So the wheels agree at every sample, and in between as closely as a
+        quintic through the samples follows the path.  The first and last samples take
+        the plan's own angles and rates (the cycle's ends, where neighbouring commands
+        meet).  Rows are ``(time_from_start, angles, rates, accels)``, steering then drive.
+
+        Returns ``(rows, steer, drive)``: the rows and, for the steering and the drive
+        motors, the narrowing of the planner's acceleration windows that would bring the
+        path's accelerations within their limits (1.0 where they are; from the samples, or
+        from :data:`CHECK_STEPS` samples a cycle where the points are fewer).
+        """
+        count = self.points - 1
+        samples = self._path_samples(n1, m1, rho1, psi1, count)
+        check = samples if count >= CHECK_STEPS else self._path_samples(
+            n1, m1, rho1, psi1, CHECK_STEPS)
+        dt = self.dt
+        steer = self._narrowing(check, 2, self._w_s, w_s1, self._steer_accel_limit, self.s_acc)
+        drive = self._narrowing(check, 4, self._w_d, w_d1, self._drive_accel_limit, self.d_acc)
+        # the ends as planned (bit for bit where the neighbouring commands meet)
+        first, last = samples[0], samples[-1]
+        samples[0] = (self._psi, self._w_s, first[2], self._w_d, first[4])
+        samples[-1] = (psi1, w_s1, last[2], w_d1, last[4])
+        step = dt / count
+        rows = []
+        drive_angle = self._drive_angle
+        for j, (angle, rate, acc, drive_rate, drive_acc) in enumerate(samples):
+            if j:
+                _, _, _, w_prev, a_prev = samples[j - 1]
+                drive_angle = [q + 0.5 * (u + v) * step + (b - c) * step * step / 12.0
+                               for q, u, v, b, c in zip(drive_angle, w_prev, drive_rate,
+                                                        a_prev, drive_acc)]
+            rows.append((j * step, angle + drive_angle, rate + drive_rate, acc + drive_acc))
+        return rows, steer, drive
+
+    def _narrowing(self, samples, column, start, end, limit, planned):
+        """Return the window narrowing (<= 1) that keeps a motor group's accelerations.
+
+        The planner bounds each motor's mean acceleration over the cycle (its rate change
+        over dt) by ``planned``; along the path the acceleration peaks above the mean.  For
+        each motor whose peak exceeds ``limit`` the mean that would bring the peak to the
+        limit (the peak taken to scale with the mean) is a fraction of ``planned``; the
+        smallest such fraction is returned, 1.0 when no motor exceeds its limit.
+        """
+        dt = self.dt
+        out = 1.0
+        for i, (w0, w1) in enumerate(zip(start, end)):
+            peak = max(abs(sm[column][i]) for sm in samples)
+            if peak > limit:
+                mean = abs(w1 - w0) / dt
+                out = min(out, max(mean * limit / (peak * planned), MIN_WINDOW))
+        return out
+
+    def _path_samples(self, n1, m1, rho1, psi1, count) -> list:
+        """Return the wheel states at ``count + 1`` equal steps of the cycle's twist path.
+
+        Each is ``(angles, steer rates, steer accels, drive rates, drive accels)``; the
+        path is :meth:`_path_points`'s.
+        """
+        dt = self.dt
+        n0, m0, rho0 = self._n, self._n_dot, self.rho
+        d_max, r, h = self._d_max, self._r, self.h
+        cw = self._d_w / d_max
+        xs, ys = self._xs, self._ys
+        drho = (rho1 - rho0) / dt
+        pi, atan2, sqrt, two_pi = math.pi, math.atan2, math.sqrt, 2.0 * math.pi
+        # each wheel's drive sign over the cycle, from its end angle
+        flip = []
+        for x, y, psi in zip(xs, ys, psi1):
+            vx = n1[0] - n1[2] * y / d_max
+            vy = n1[1] + n1[2] * x / d_max
+            flip.append(math.cos(psi - atan2(vy, vx)) < 0.0)
+        samples = []
+        psi_prev = self._psi
+        for j in range(count + 1):
+            s = j / count
+            tau = s * dt
+            s2, s3 = s * s, s * s * s
+            c0, c1 = 2.0 * s3 - 3.0 * s2 + 1.0, (s3 - 2.0 * s2 + s) * dt
+            c2, c3 = 3.0 * s2 - 2.0 * s3, (s3 - s2) * dt
+            d0, d1 = (6.0 * s2 - 6.0 * s) / dt, 3.0 * s2 - 4.0 * s + 1.0
+            d3 = 3.0 * s2 - 2.0 * s
+            e0, e1, e3 = (12.0 * s - 6.0) / (dt * dt), (6.0 * s - 4.0) / dt, (6.0 * s - 2.0) / dt
+            p = [c0 * a + c1 * b + c2 * c + c3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
+            pd = [d0 * (a - c) + d1 * b + d3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
+            pdd = [e0 * (a - c) + e1 * b + e3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
+            pn = sqrt(p[0] * p[0] + p[1] * p[1] + p[2] * p[2])
+            pn_d = (p[0] * pd[0] + p[1] * pd[1] + p[2] * pd[2]) / pn
+            rho = rho0 + drho * tau
+            angle, rate, acc, drive, drive_acc = [], [], [], [], []
+            for x, y, back, prev in zip(xs, ys, flip, psi_prev):
+                ky, kx = y / d_max, x / d_max
+                vx, vy = p[0] - p[2] * ky, p[1] + p[2] * kx
+                vxd, vyd = pd[0] - pd[2] * ky, pd[1] + pd[2] * kx
+                vxdd, vydd = pdd[0] - pdd[2] * ky, pdd[1] + pdd[2] * kx
+                v2 = vx * vx + vy * vy
+                cross = vx * vyd - vy * vxd
+                dot = vx * vxd + vy * vyd
+                w = cross / v2
+                a = (vx * vydd - vy * vxdd) / v2 - 2.0 * cross * dot / (v2 * v2)
+                beta = atan2(vy, vx) + (pi if back else 0.0)
+                angle.append(prev + (beta - prev + pi) % two_pi - pi)
+                v = sqrt(v2)
+                sv, svd = (-v, -dot / v) if back else (v, dot / v)
+                num, num_d = sv - cw * p[2], svd - cw * pd[2]
+                g = num / (r * pn)
+                g_d = (num_d * pn - num * pn_d) / (r * pn * pn)
+                rate.append(w)
+                acc.append(a)
+                drive.append(rho * g + h * w)
+                drive_acc.append(drho * g + rho * g_d + h * a)
+            psi_prev = angle
+            samples.append((angle, rate, acc, drive, drive_acc))
+        return samples
+
+    def point_rows(self):
+        """Return the last command's points as plant rows, or None for a one-point command.
+
+        Rows are ``(time_from_start, angles, rates, accels)`` with the steering motors
+        first (do not modify them).
+        """
+        return self._point_rows
+
+    @property
+    def last(self) -> WheelCommand:
+        """Return the last command, its further points in ``later``."""
+        cmd = self._last_cmd
+        if cmd is None:
+            rows = self._point_rows
+            if rows is None:
+                return FastPathMixin.last.fget(self)
+            count = self.model.n
+            array = np.array
+            points = [WheelCommand(array(a[:count]), array(w[:count]), array(c[:count]),
+                                   array(a[count:]), array(w[count:]), array(c[count:]),
+                                   time_from_start=t) for t, a, w, c in rows]
+            cmd = self._last_cmd = WheelCommand(
+                points[0].steer_angle, points[0].steer_rate, points[0].steer_accel,
+                points[0].drive_angle, points[0].drive_rate, points[0].drive_accel,
+                later=tuple(points[1:]))
+        return cmd
+
+    @last.setter
+    def last(self, cmd: WheelCommand) -> None:
+        self._last_cmd = cmd
+        self._last_values = None
+        self._point_rows = None
 
     def _clip(self, w_s_new, w_d_new):
         """Clip new rates (lists) to the rate limits and to one step of acceleration."""
@@ -637,6 +853,15 @@ class SphereController(FastPathMixin, Controller):
         psi, w_s, w_d = self.psi, self.w_s, self.w_d
         psi_next, w_s_new, w_d_new, done = align_step(
             self.model, self.dt, psi, w_s, w_d, goal, self.gains.margin)
+        if done and self._exact:
+            rows = self._align_landing(goal.tolist())
+            if rows is not None:
+                # tracking starts at rest on the goal: the wheels agree with the ICM
+                self.aligning = False
+                zeros = [0.0] * self.model.n
+                self._emit(self._n, [0.0, 0.0, 0.0], 0.0, goal.tolist(), zeros, zeros,
+                           rows=rows)
+                return
         if done:
             # the last segment lands on the goal exactly (the next begins there): its end
             # rates are what that takes, small, and tracking starts from them
@@ -650,6 +875,29 @@ class SphereController(FastPathMixin, Controller):
             self.aligning = False
         self._emit(self._n, [0.0, 0.0, 0.0], 0.0, psi_next.tolist(), w_s_new.tolist(),
                    w_d_new.tolist())
+
+    def _align_landing(self, goal):
+        """Return the two points that bring the wheels onto ``goal`` at rest, or None.
+
+        Each steering motor follows the cubic from its angle and rate to the goal at rest
+        within one cycle, its drive stops at a constant rate of change; None when that
+        needs more than a motor's acceleration.
+        """
+        dt = self.dt
+        a_start, a_end, drive_acc = [], [], []
+        for p, w, v, q in zip(self._psi, self._w_s, self._w_d, goal):
+            d = q - p
+            a_start.append((6.0 * d - 4.0 * w * dt) / (dt * dt))
+            a_end.append((-6.0 * d + 2.0 * w * dt) / (dt * dt))
+            drive_acc.append(-v / dt)
+        if (max(map(abs, a_start + a_end)) > self.s_acc
+                or max(map(abs, drive_acc)) > self.d_acc):
+            return None
+        zeros = [0.0] * self.model.n
+        drive_end = [a + 0.5 * v * dt for a, v in zip(self._drive_angle, self._w_d)]
+        return [(0.0, self._psi + self._drive_angle, self._w_s + self._w_d,
+                 a_start + drive_acc),
+                (dt, list(goal) + drive_end, zeros + zeros, a_end + drive_acc)]
 
 
 __all__ = ['SphereController', 'SphereGains']
