@@ -1,6 +1,7 @@
-"""Slip against points per command: the sphere controller on `random` with 1 point a cycle
-(one constant-acceleration segment per motor) and with its twist path sampled at 2, 3, 5
-and 10 points a cycle (quintics between them in the plant).
+"""Slip against points per command: the sphere controller with 1, 2, 3, 5 and 10 points.
+
+One point a cycle is one constant-acceleration segment per motor; more sample the cycle's
+twist path (quintics between them in the plant).  On `random`, 600 s by default.
 
 Run: ./run python benchmarks/points_slip.py [--duration S] [--points 1,2,3,5,10]
 Prints one Markdown table row per points count: max and RMS slip (m/s), rate violations,

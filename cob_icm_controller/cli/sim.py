@@ -59,6 +59,7 @@ def cmd_bench(args) -> int:
 
 def register(sub) -> None:
     """Add ``sim`` and ``bench``."""
+    from ..core.bench import DEFAULT_CONTROLLERS
     from ..core.controllers import CONTROLLERS
     from ..core.scenarios import SCENARIOS, STANDARD
     p = sub.add_parser('sim', help='closed loop without ROS: controller core + plant',
@@ -92,8 +93,9 @@ def register(sub) -> None:
                    metavar='LIST',
                    help=f'comma-separated scenarios (default {",".join(STANDARD)})')
     p.add_argument('--controllers', type=csv_list(sorted(CONTROLLERS)), metavar='LIST',
-                   default=sorted(CONTROLLERS),
-                   help=f'comma-separated controllers (default {",".join(sorted(CONTROLLERS))})')
+                   default=list(DEFAULT_CONTROLLERS),
+                   help=f'comma-separated controllers (default {",".join(DEFAULT_CONTROLLERS)}; '
+                        f'tempo on request)')
     p.add_argument('--random-duration', type=duration, default=7200.0, metavar='S',
                    help="s of the random scenario (default 7200, the paper's 2 h)")
     p.add_argument('--seed', type=natural, default=1, metavar='N',

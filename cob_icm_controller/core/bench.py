@@ -15,6 +15,9 @@ from .metrics import target_settle_times
 from .scenarios import STANDARD, make_scenario
 from .sim import simulate
 
+#: the controllers a bench runs unless told otherwise: tempo is left out, its planning
+#: takes up to a third of a second in a cycle (no use at 20 Hz) and hours on the 2 h run
+DEFAULT_CONTROLLERS = ('direct', 'paper', 'sphere')
 COLUMNS = (('layout', '{}'), ('scenario', '{}'), ('controller', '{}'),
            ('steer_rate_violations', '{:d}'), ('drive_rate_violations', '{:d}'),
            ('max_steer_rate', '{:.2f}'), ('p99_steer_rate', '{:.2f}'),
@@ -81,7 +84,7 @@ def run_bench(layouts=('cob3',), scenarios=STANDARD, controllers=None,
               random_duration: float = 7200.0, seed: int = 1, jobs: int | None = None,
               progress: bool = True) -> list[dict]:
     """Run the grid and return one metrics dict per (layout, scenario, controller)."""
-    controllers = tuple(controllers or sorted(CONTROLLERS))
+    controllers = tuple(controllers or DEFAULT_CONTROLLERS)
     grid = [(layout, s, c, random_duration if s == 'random' else None, seed)
             for layout in layouts for s in scenarios for c in controllers]
     for layout in layouts:

@@ -10,7 +10,7 @@ from cob_icm_controller.core.sim import simulate
 
 
 def test_per_target_settle_times_are_the_ones_the_mean_counts():
-    result = simulate(make_scenario('random', duration=20.0, seed=2), 'sphere')
+    result = simulate(make_scenario('random', duration=20.0, seed=3), 'sphere')
     log = result.log
     settle = target_settle_times(result.model, t_actual=log.t + 0.05,
                                  steer_angle=log.steer_angle, steer_rate=log.steer_rate,

@@ -273,6 +273,7 @@ class SphereController(FastPathMixin, Controller):
         self._point_rows = None
         self._steer_accel_limit, self._drive_accel_limit = c.max_steer_accel, c.max_drive_accel
         self._s_scale = self._d_scale = 1.0     # the acceleration windows' narrowing
+        self._k_xy = [(x / self._d_max, y / self._d_max) for x, y in zip(self._xs, self._ys)]
 
     # ------------------------------------------------------------------ state
     n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
@@ -505,6 +506,17 @@ class SphereController(FastPathMixin, Controller):
         else:
             rows, steer, drive = self._path_points(*plan)
         self._s_scale = self._d_scale = 1.0
+        if steer < 1.0 or drive < 1.0:
+            # the last resort: no command leaves the limits (counted in clipped_cycles)
+            self.clipped_cycles += 1
+            count = self.model.n
+            s_lim, d_lim = self._steer_accel_limit, self._drive_accel_limit
+            for row in rows:
+                acc = row[3]
+                for i, a in enumerate(acc):
+                    lim = s_lim if i < count else d_lim
+                    if a > lim or a < -lim:
+                        acc[i] = lim if a > 0.0 else -lim
         self._emit(*plan, rows=rows)
 
     def _geometry(self, n, with_gb=True):
@@ -609,7 +621,8 @@ class SphereController(FastPathMixin, Controller):
             base_d = [rho * x + h * y for x, y in zip(g_n, w_s_new)]
             rates = w_s_new + base_d
             if (all(r >= b for r, b in zip(rates, exact_lo))
-                    and all(r <= b for r, b in zip(rates, exact_hi))):
+                    and all(r <= b for r, b in zip(rates, exact_hi))
+                    and (not self._exact or self._steer_path_fits(n_next, n_dot_new))):
                 break
             lam *= 0.5
         if self._exact:
@@ -718,6 +731,41 @@ class SphereController(FastPathMixin, Controller):
                                                         a_prev, drive_acc)]
             rows.append((j * step, angle + drive_angle, rate + drive_rate, acc + drive_acc))
         return rows, steer, drive
+
+    def _steer_path_fits(self, n1, m1) -> bool:
+        """Return whether the steering accelerations along the path to ``n1`` fit.
+
+        They depend on the ICM's path only (not on rho), so the ICM's step is shortened
+        until they do; checked at :data:`CHECK_STEPS` samples a cycle at least.
+        """
+        dt = self.dt
+        count = max(self.points - 1, CHECK_STEPS)
+        limit = self._steer_accel_limit
+        n0, m0 = self._n, self._n_dot
+        k_xy = self._k_xy
+        # the curve's first and second derivatives (as in _path_samples), per sample
+        diff = [a - c for a, c in zip(n0, n1)]
+        for j in range(count + 1):
+            s = j / count
+            s2, s3 = s * s, s * s * s
+            c0, c1 = 2.0 * s3 - 3.0 * s2 + 1.0, (s3 - 2.0 * s2 + s) * dt
+            c2, c3 = 3.0 * s2 - 2.0 * s3, (s3 - s2) * dt
+            d0, d1 = (6.0 * s2 - 6.0 * s) / dt, 3.0 * s2 - 4.0 * s + 1.0
+            d3 = 3.0 * s2 - 2.0 * s
+            e0, e1, e3 = (12.0 * s - 6.0) / (dt * dt), (6.0 * s - 4.0) / dt, (6.0 * s - 2.0) / dt
+            p0, p1, p2 = (c0 * a + c1 * b + c2 * c + c3 * e for a, b, c, e in zip(n0, m0, n1, m1))
+            q0, q1, q2 = (d0 * f + d1 * b + d3 * e for f, b, e in zip(diff, m0, m1))
+            r0, r1, r2 = (e0 * f + e1 * b + e3 * e for f, b, e in zip(diff, m0, m1))
+            for kx, ky in k_xy:
+                vx, vy = p0 - p2 * ky, p1 + p2 * kx
+                vxd, vyd = q0 - q2 * ky, q1 + q2 * kx
+                v2 = vx * vx + vy * vy
+                cross = vx * vyd - vy * vxd
+                a = ((vx * (r1 + r2 * kx) - vy * (r0 - r2 * ky)) / v2
+                     - 2.0 * cross * (vx * vxd + vy * vyd) / (v2 * v2))
+                if a > limit or a < -limit:
+                    return False
+        return True
 
     def _narrowing(self, samples, column, start, end, limit, planned):
         """Return the window narrowing (<= 1) that keeps a motor group's accelerations.
