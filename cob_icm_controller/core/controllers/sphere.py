@@ -664,8 +664,9 @@ class SphereController(FastPathMixin, Controller):
         w_s_clipped, w_d_new, clipped = self._clip(w_s_new, w_d_new)
         if clipped:
             self.clipped_cycles += 1
-            if w_s_clipped != w_s_new:
-                # the segment must still end where the next begins
+            if w_s_clipped != w_s_new or rows is not None:
+                # the segment must still end where the next begins (a one-point segment,
+                # also where the plan was a path)
                 w_s_new = w_s_clipped
                 psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
         drive_angle = self._drive_angle
