@@ -1,9 +1,11 @@
 """Cost of one control cycle of the core, per controller and wheel count.
 
-Run: ./run python benchmarks/core_cycle.py [--controllers a,b] [--wheels 4,8]
+Run: ./run python benchmarks/core_cycle.py [--controllers a,b] [--wheels 4,8] [--cpu]
 Prints the median and p99 (us) of one controller step, measured on a random-target run of
 each controller for N = 4, 8, 16 and 64 wheels (on an ellipse, Care-O-bot 3 modules), and
-the plant's integration of one 50 ms cycle, all in one run.
+the plant's integration of one 50 ms cycle, all in one run.  ``--cpu`` times the thread's
+CPU time instead of the wall clock: on a shared machine a wall-clock p99 is mostly the
+time the process waited for a core.
 """
 
 import argparse
@@ -26,7 +28,7 @@ def layout(n: int) -> BaseConfig:
     return BaseConfig(axes=tuple((0.3 * math.cos(a), 0.24 * math.sin(a)) for a in angles))
 
 
-def measure(name: str, base: BaseConfig, cycles: int = 1500):
+def measure(name: str, base: BaseConfig, cycles: int = 1500, clock=time.perf_counter):
     """Return per-cycle controller and plant times (us) over a random run."""
     model = BaseModel(base)
     ctrl = make_controller(name, model, ControllerConfig(), 0.05)
@@ -38,12 +40,12 @@ def measure(name: str, base: BaseConfig, cycles: int = 1500):
     step = ctrl.step
     for k in range(cycles):
         target = scenario.target(k * 0.05)
-        t0 = time.perf_counter()
+        t0 = clock()
         cmd = step(target, state)
-        t1 = time.perf_counter()
+        t1 = clock()
         plant.command(cmd)
         state = plant.advance(0.05)
-        t2 = time.perf_counter()
+        t2 = clock()
         t_ctrl.append(t1 - t0)
         t_plant.append(t2 - t1)
     return np.array(t_ctrl) * 1e6, np.array(t_plant) * 1e6
@@ -54,7 +56,9 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--controllers', default=','.join(sorted(CONTROLLERS)))
     parser.add_argument('--wheels', default='4,8,16,64')
+    parser.add_argument('--cpu', action='store_true', help="time the thread's CPU time")
     args = parser.parse_args()
+    clock = time.thread_time if args.cpu else time.perf_counter
     names = [c for c in args.controllers.split(',') if c]
     wheels = [int(n) for n in args.wheels.split(',') if n]
     print(f'{"controller":<10}{"wheels":>7}{"step median us":>16}{"step p99 us":>13}'
@@ -62,7 +66,7 @@ def main() -> None:
     reference = None
     for name in names:
         for n in wheels:
-            ctrl, plant = measure(name, layout(n))
+            ctrl, plant = measure(name, layout(n), clock=clock)
             med = float(np.median(ctrl))
             if name == 'paper' and n == 4:
                 reference = med
