@@ -11,8 +11,11 @@ import argparse
 
 import numpy as np
 
-from cob_icm_controller.core.metrics import (reference_times, target_settle_times,
-                                             target_start_states)
+from cob_icm_controller.core.metrics import (
+    reference_times,
+    target_settle_times,
+    target_start_states,
+)
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 

@@ -10,7 +10,6 @@ import time
 import numpy as np
 
 from .config import load_all
-from .controllers import CONTROLLERS
 from .metrics import target_settle_times
 from .scenarios import STANDARD, make_scenario
 from .sim import simulate
