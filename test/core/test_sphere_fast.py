@@ -9,6 +9,7 @@ float sums follow the order of that OpenBLAS build's kernels); the test allows r
 fused multiply-adds, do not fail it — a wrong formula is off by far more.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -17,7 +18,7 @@ import pytest
 from cob_icm_controller.core.base import BaseModel
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import make_controller
-from cob_icm_controller.core.controllers.sphere import LANDING_BLEND, _exp
+from cob_icm_controller.core.controllers.sphere import _exp
 from cob_icm_controller.core.plant import WheelModulePlant
 from cob_icm_controller.core.scenarios import make_scenario
 import numpy_oracles as oracle
@@ -168,7 +169,7 @@ class _Reference:
         k = 2.0 / dt
         a = k * qb
         yb_pred = basis.T @ y_pred
-        c = LANDING_BLEND
+        c = ctrl._blend
         w_0 = (1.0 - c) * self.trapezoid_rates(psi_pred) + c * (qb @ yb_pred)
         z_0 = _ref_least_squares(a, self.w_s - w_0)
         z_d = 0.5 * dt * (y_d - yb_pred)
@@ -219,6 +220,15 @@ class _Reference:
 
 
 # ---------------------------------------------------------------------- tests
+def _one_point(config):
+    """Return ``config`` with one point per command: the plan the reference computes.
+
+    (With several points the plan also shortens the ICM's step until the steering
+    accelerations along the path fit, which the reference leaves out.)
+    """
+    return dataclasses.replace(config, sphere=dataclasses.replace(config.sphere, points=1))
+
+
 def _assert_same_plan(ctrl, n_pred, y_pred, rho_t, n_t):
     ref = _Reference(ctrl)
     expected = ref.plan(np.array(n_pred), np.array(y_pred), rho_t, np.array(n_t))
@@ -235,7 +245,7 @@ def _assert_same_plan(ctrl, n_pred, y_pred, rho_t, n_t):
 def test_plan_equals_numpy_in_closed_loop(layout):
     base, ctrl_cfg, plant_cfg, _ = load_all(layout)
     model = BaseModel(base)
-    ctrl = make_controller('sphere', model, ctrl_cfg, 0.05)
+    ctrl = make_controller('sphere', model, _one_point(ctrl_cfg), 0.05)
     plant = WheelModulePlant(base, plant_cfg)
     ctrl.reset(plant.state)
     scenario = make_scenario('random', 30.0, seed=3)
@@ -257,7 +267,7 @@ def test_plan_equals_numpy_in_closed_loop(layout):
 def test_plan_equals_numpy_on_random_states(layout):
     base, ctrl_cfg, _, _ = load_all(layout)
     model = BaseModel(base)
-    ctrl = make_controller('sphere', model, ctrl_cfg, 0.05)
+    ctrl = make_controller('sphere', model, _one_point(ctrl_cfg), 0.05)
     rng = np.random.default_rng(11)
     infeasible = 0
     for _ in range(300):
