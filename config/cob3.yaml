@@ -85,7 +85,8 @@ icm_controller:
     sphere_flip_margin: 0.3      # rad of steering a drive reversal must save
     sphere_flip_reach: 0.5       # rad: at speed, reverse the drives only for near reversals
     sphere_flip_speed: 0.2       # m/s: below this a drive reversal is always allowed
-    sphere_points: 6             # trajectory points per command (every 10 ms: wheels agree while the ICM moves)
+    sphere_points: 1             # trajectory points per command; 6 (every 10 ms) lets the wheels
+                                 # agree while the ICM moves, see docs/results.md before using it
 
 fake_base:
   ros__parameters:

@@ -171,7 +171,7 @@ CONTROLLER = BASE + (
           'for a reversal nearer than this', 'rad', 0.0, math.pi),
     Param('sphere_flip_speed', 0.2, 'sphere controller: below this speed a drive reversal '
           'is always allowed', 'm/s', 0.0, 100.0),
-    Param('sphere_points', 6, 'sphere controller: trajectory points per command (1: one '
+    Param('sphere_points', 1, 'sphere controller: trajectory points per command (1: one '
           'constant-acceleration segment per cycle; more: the twist path sampled, so the '
           'wheels agree while the ICM moves)', '', 1, 50),
 )
