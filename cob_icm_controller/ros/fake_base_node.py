@@ -65,6 +65,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from ..core.base import BaseModel, ConfigError, WheelState
 from ..core.config import base_config, plant_config
+from ..core.odometry import integrate_pose
 from ..core.plant import WheelModulePlant
 from . import convert
 from .diagnostics import NodeDiagnostics
@@ -79,25 +80,6 @@ DIAGNOSTIC_KEYS = ('commands_received', 'commands_refused', 'last_refusal', 'com
                    'second_source_refused', 'joint_states_dropped', 'plant_steps',
                    'clipped_steps', 'wheel_slip')
 MAX_REALTIME_STEP = 0.1     # s: a stalled wall-clock tick is not integrated beyond this
-
-
-def integrate_pose(pose: np.ndarray, twist: np.ndarray, dt: float) -> np.ndarray:
-    """Return the pose (x, y, yaw) after moving with body twist (v_x, v_y, omega) for dt s.
-
-    Exact for a constant twist: the base follows a circular arc (a line when omega = 0).
-    """
-    x, y, yaw = pose
-    vx, vy, w = twist
-    turn = w * dt
-    if abs(turn) < 1e-9:
-        sin_term, cos_term = dt, 0.5 * turn * dt      # sin(wt)/w, (1 - cos(wt))/w
-    else:
-        sin_term, cos_term = math.sin(turn) / w, (1.0 - math.cos(turn)) / w
-    dx = sin_term * vx - cos_term * vy                 # in the start frame
-    dy = cos_term * vx + sin_term * vy
-    c, s = math.cos(yaw), math.sin(yaw)
-    yaw_new = math.atan2(math.sin(yaw + turn), math.cos(yaw + turn))
-    return np.array([x + c * dx - s * dy, y + s * dx + c * dy, yaw_new])
 
 
 class FakeBaseSettings:
@@ -315,7 +297,7 @@ class FakeBaseNode(Node):
         self.twist = twist
         self.slip = float(slip)
         # trapezoid on the twist, exact arc for the mean
-        self.pose = integrate_pose(self.pose, 0.5 * (twist_before + twist), dt)
+        self.pose = np.array(integrate_pose(self.pose, 0.5 * (twist_before + twist), dt))
 
     def _build_messages(self) -> None:
         """Build the message objects every step fills (publishing serializes at once)."""
