@@ -275,8 +275,10 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     tap.destroy_timer(flood)
     print(f'{rate:.2f} commands/s under 100 000-name JointStates at 10 Hz, largest gap '
           f'{gap:.3f} s ({len(raw)} bytes each)')
-    assert 18.0 <= rate <= 22.0
-    assert gap < 0.1
+    assert 18.0 <= rate <= 22.0                  # 20 Hz within 10 %
+    # no starved loop (unguarded it left 0.49-0.63 s gaps): at most one cycle late or
+    # missing; 24 MB/s of refused messages still pass through DDS on the same two cores
+    assert gap < 0.15
     assert 'not read' in output(controller)
 
 
