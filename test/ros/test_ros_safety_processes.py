@@ -246,9 +246,18 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     # throughout: every command within the drive acceleration of the measured wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     js_t = np.array(tap.log_ns['joint_states'])
-    worst = max(float(np.max(np.abs(drive_rates(msg) - np.array(
-        tap.got['joint_states'][np.searchsorted(js_t, t) - 1].velocity[4:]))))
-        for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]))
+    measured = [np.array(m.velocity[4:]) for m in tap.got['joint_states']]
+
+    def step_from_measured(t_ns: int, msg) -> float:
+        # the controller held the command against the joint_states it had; this process
+        # receives both streams with its own delays, so any of the last five (50 ms of
+        # fake_base's output) before the command arrived here may be the one it had
+        last = int(np.searchsorted(js_t, t_ns)) - 1
+        return min(float(np.max(np.abs(drive_rates(msg) - measured[i])))
+                   for i in range(max(0, last - 4), last + 1))
+
+    worst = max(step_from_measured(t, msg) for t, msg in
+                zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]))
     print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
           f'step from the measured drive rates {worst:.3f} rad/s')
     assert worst <= reach
