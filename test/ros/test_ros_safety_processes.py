@@ -102,11 +102,15 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     js_t = np.array(tap.log_ns['joint_states'])
     worst = worst_steer = 0.0
     for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
-        k = np.searchsorted(js_t, t) - 1
-        measured = np.array(tap.got['joint_states'][k].velocity)
+        # the controller held the command against the joint_states it had: any of the last
+        # five this process received before the command (both streams arrive here late)
+        k = int(np.searchsorted(js_t, t)) - 1
         rates = np.array(msg.points[0].velocities)
-        worst = max(worst, float(np.max(np.abs(rates[4:] - measured[4:]))))
-        worst_steer = max(worst_steer, float(np.max(np.abs(rates[:4] - measured[:4]))))
+        candidates = [np.array(tap.got['joint_states'][i].velocity)
+                      for i in range(max(0, k - 4), k + 1)]
+        worst = max(worst, min(float(np.max(np.abs(rates[4:] - m[4:]))) for m in candidates))
+        worst_steer = max(worst_steer, min(float(np.max(np.abs(rates[:4] - m[:4])))
+                                           for m in candidates))
     assert worst_steer <= BASE.max_steer_accel * (0.05 + DEFAULT_LAG) + 2.5
     first = drive_rates(tap.got['wheel_commands'][n])
     print(f'first command after the resume {np.max(np.abs(first)):.3f} rad/s; largest step '
