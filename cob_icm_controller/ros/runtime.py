@@ -26,7 +26,7 @@ from rclpy.signals import SignalHandlerOptions
 from ..errors import CobIcmError
 from . import EarlyStop
 
-#: reliable, volatile, keep last 10: the package's QoS on every topic (CONTRACT section 2)
+#: reliable, volatile, keep last 10: the package's QoS on every topic (docs/interface.md)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                  reliability=ReliabilityPolicy.RELIABLE,
                  durability=DurabilityPolicy.VOLATILE)
