@@ -1,4 +1,4 @@
-"""scenario_player: publishes a CONTRACT section-4 scenario as geometry_msgs/Twist.
+"""scenario_player: publishes a named scenario (docs/interface.md) as geometry_msgs/Twist.
 
 The scenario (``core.scenarios``) is a piecewise-constant sequence of ICM targets
 (rho, phi, theta); each is turned into a Twist with eq 6-8 (``core.icm.icm_to_twist``, the

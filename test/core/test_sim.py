@@ -13,7 +13,7 @@ from cob_icm_controller.core.metrics import settle_times
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
 
-CONTRACT_METRICS = {
+INTERFACE_METRICS = {
     'max_steer_rate', 'p99_steer_rate', 'steer_rate_limit', 'steer_rate_violations',
     'drive_rate_violations', 'min_icm_wheel_distance', 'max_slip', 'rms_slip',
     'mean_settle_time', 'unsettled_targets', 'rms_twist_error', 'sim_time', 'wall_time',
@@ -58,7 +58,7 @@ def test_direct_baseline_scrubs_more_than_paper(fig8_paper):
 
 
 def test_metrics_have_the_contract_names(fig8_paper):
-    assert CONTRACT_METRICS <= set(fig8_paper.metrics)
+    assert INTERFACE_METRICS <= set(fig8_paper.metrics)
     assert fig8_paper.metrics['cycles'] == 200
     assert fig8_paper.metrics['sim_time'] == pytest.approx(10.0)
 
@@ -109,7 +109,7 @@ def test_cli_sim_json_and_plot(tmp_path):
     proc = _cli('sim', '--scenario', 'fig8', '--json', '--plot', str(tmp_path))
     assert proc.returncode == 0, proc.stderr
     metrics = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert CONTRACT_METRICS <= set(metrics)
+    assert INTERFACE_METRICS <= set(metrics)
     assert metrics['scenario'] == 'fig8' and metrics['controller'] == 'paper'
     for name in ('fig8a_icm_path.png', 'fig8b_setpoints.png', 'fig8c_error_force_velocity.png'):
         assert (tmp_path / name).stat().st_size > 10_000
