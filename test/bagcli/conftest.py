@@ -53,14 +53,14 @@ def node(context, executor):
 
 
 @pytest.fixture
-def isolated_env(tmp_path):
+def isolated_env(tmp_path, ros_domain_id):
     """Return an environment for ROS child processes talking to this one over loopback.
 
-    A ROS_DOMAIN_ID of this test process's own (from its pid) and discovery on localhost
+    A ROS_DOMAIN_ID of this test's own and discovery on localhost
     only; the test's own context is made afterwards with the same settings (see
     ``loopback_context``).
     """
-    domain = 1 + (os.getpid() * 7) % 200
+    domain = ros_domain_id
     env = dict(os.environ)
     repo = str(HERE.parents[1])
     env['PYTHONPATH'] = os.pathsep.join(

@@ -7,9 +7,7 @@ changed command is named by its cycle and joint.
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -135,8 +133,8 @@ def _change_command(bag: Path, out: Path, number: int, field: str, joint: int,
 
 
 @pytest.mark.multiprocess
-def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-                                       ) -> None:
+def test_cross_process_run_checks_clean(tmp_path: Path, ros_domain_id: int,
+                                       monkeypatch: pytest.MonkeyPatch) -> None:
     """icm_controller, fake_base, scenario_player and `cob-icm record -a`, four processes.
 
     fake_base is stopped (SIGSTOP) long enough for the controller to lose its feedback (the
@@ -145,7 +143,7 @@ def test_cross_process_run_checks_clean(tmp_path: Path, monkeypatch: pytest.Monk
     watchdog has braked the wheels, and restarts from them (the guard without a previous
     command).  Resets in mid-run, from states no model of the base predicts.
     """
-    domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
+    domain = ros_domain_id
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # for the probe below
     env = child_env(ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     bag = tmp_path / 'run'

@@ -8,7 +8,9 @@ ros_testlib.py beside this file.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
+import subprocess
 import sys
 
 HERE = Path(__file__).resolve().parent
@@ -57,3 +59,40 @@ def rig(context):
     yield make
     for r in made:
         r.close()
+
+
+@pytest.fixture
+def domain(ros_domain_id, monkeypatch):
+    """Return a ROS_DOMAIN_ID of this test's own, set with discovery on localhost for this
+    process and every process it starts.
+    """
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(ros_domain_id))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return ros_domain_id
+
+
+@pytest.fixture
+def processes(tmp_path):
+    """Start processes (an executable of this environment by name, or a path); stop whatever
+    is still running at the end (by its own pid).  Each process's output goes to a log file
+    (``output(proc)`` reads it) unless the call redirects it.
+    """
+    started = []
+    bin_dir = Path(sys.executable).parent
+
+    def start(exe: str, *args: str, **kwargs) -> subprocess.Popen:
+        log = open(tmp_path / f'{Path(exe).name}.{len(started)}.log', 'w+')
+        kwargs.setdefault('stdout', log)
+        kwargs.setdefault('stderr', log)
+        proc = subprocess.Popen([str(bin_dir / exe), *args], env=dict(os.environ), **kwargs)
+        proc.log = log
+        started.append(proc)
+        return proc
+    yield start
+    for proc in started:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        if proc.stdout not in (None, proc.log):
+            proc.stdout.close()
+        proc.log.close()

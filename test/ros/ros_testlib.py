@@ -132,3 +132,9 @@ class Rig:
         """Shut the executors down (the context fixture destroys the nodes)."""
         self.executor.shutdown(timeout_sec=0.1)
         self.tap_executor.shutdown(timeout_sec=0.1)
+
+
+def output(proc) -> str:
+    """Return what a process started by the ``processes`` fixture has written so far."""
+    proc.log.seek(0)
+    return proc.log.read()

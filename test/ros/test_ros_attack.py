@@ -6,8 +6,6 @@ ROS_DOMAIN_ID, discovery on localhost only.
 
 from __future__ import annotations
 
-import os
-import random
 import signal
 import time
 
@@ -20,9 +18,8 @@ from rclpy.executors import SingleThreadedExecutor
 from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
-from test_ros_multiprocess import output, processes  # noqa: F401 - fixtures
 
-from ros_testlib import CONFIG, Tap, wait_for
+from ros_testlib import CONFIG, Tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 ERROR = DiagnosticStatus.ERROR
@@ -31,19 +28,7 @@ FORWARD = ('-p', 'output:=forward')
 
 
 @pytest.fixture
-def domain(monkeypatch):
-    """Return a ROS_DOMAIN_ID of this test's own, outside the other multi-process tests'
-    120-220 (a stray controller of a parallel run on the same host would be a second
-    source here); discovery on localhost for everyone.
-    """
-    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(221, 232)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain_id
-
-
-@pytest.fixture
-def watch(domain):  # noqa: F811 - the fixture imported above
+def watch(domain):
     """Yield (executor, tap) watching forward commands, joint states and diagnostics."""
     ctx = Context()
     rclpy.init(args=[], context=ctx, domain_id=domain,

@@ -17,11 +17,9 @@ from __future__ import annotations
 import json
 import os
 from pathlib import Path
-import random
 import subprocess
 import sys
 import threading
-import time
 
 from geometry_msgs.msg import Twist
 import pytest
@@ -39,12 +37,11 @@ pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
 
 
-def _foreign(node_name: str, make_publisher):
+def _foreign(domain_id: int, node_name: str, make_publisher):
     """Run a node on a domain of this test's own with the default discovery; yield the id.
 
     ``make_publisher(node)`` creates its publisher and timer.
     """
-    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
     old = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'SUBNET'
     ctx = Context()
@@ -78,23 +75,23 @@ def _foreign(node_name: str, make_publisher):
 
 
 @pytest.fixture
-def joystick():
+def joystick(ros_domain_id):
     """Publish a sideways Twist on cmd_vel/joy at 50 Hz on a domain of this test's own."""
     def make(node):
         pub = node.create_publisher(Twist, 'cmd_vel/joy', QOS)
         msg = Twist()
         msg.linear.y = 0.3
         node.create_timer(0.02, lambda: pub.publish(msg))
-    yield from _foreign('foreign_joystick', make)
+    yield from _foreign(ros_domain_id, 'foreign_joystick', make)
 
 
 @pytest.fixture
-def foreign_clock():
+def foreign_clock(ros_domain_id):
     """Publish /clock = 0 (a simulation just starting) at 2 Hz on a domain of this test's own."""
     def make(node):
         pub = node.create_publisher(Clock, '/clock', QOS)
         node.create_timer(0.5, lambda: pub.publish(Clock()))
-    yield from _foreign('foreign_sim', make)
+    yield from _foreign(ros_domain_id, 'foreign_sim', make)
 
 
 def _demo(tmp_path, domain_id: int, discovery: str | None) -> dict:

@@ -211,14 +211,15 @@ def test_run_main_refuses_an_unknown_executor_in_one_line(monkeypatch, capsys):
 
 @pytest.mark.multiprocess
 @pytest.mark.parametrize('kind', KINDS)
-def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, monkeypatch, kind):
+def test_console_scripts_on_the_executor_drive_and_stop_on_sigterm(tmp_path, monkeypatch, kind,
+                                                                   ros_domain_id):
     """icm_controller + fake_base as processes on the executor; SIGTERM: rest, exit 0."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
-    domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
+    domain = ros_domain_id
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')   # this process too
     env = dict(os.environ, **{EXECUTOR_ENV: kind})

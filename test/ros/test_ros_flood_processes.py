@@ -13,9 +13,7 @@ controller's cycles (3 of 80 in 4 s here).
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
-import random
 import signal
 import subprocess
 import sys
@@ -29,7 +27,7 @@ from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, Tap, cob3, wait_for
+from ros_testlib import CONFIG, Tap, cob3, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
@@ -84,15 +82,6 @@ rclpy.try_shutdown(context=ctx)
 
 
 @pytest.fixture
-def domain(monkeypatch):
-    """Return a ROS_DOMAIN_ID of this test's own; discovery on localhost for everyone."""
-    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain_id
-
-
-@pytest.fixture
 def local(domain):
     """Yield (executor, tap) of this process on the test's domain (no Twist subscription)."""
     ctx = Context()
@@ -109,34 +98,6 @@ def local(domain):
         rclpy.try_shutdown(context=ctx)
 
 
-@pytest.fixture
-def processes(tmp_path):
-    """Start commands; stop whatever is still running at the end (by its own pid)."""
-    started = []
-
-    def start(argv: list[str], **kwargs) -> subprocess.Popen:
-        log = open(tmp_path / f'{Path(argv[0]).name}.{len(started)}.log', 'w+')
-        kwargs.setdefault('stdout', log)
-        kwargs.setdefault('stderr', log)
-        proc = subprocess.Popen(argv, env=dict(os.environ), **kwargs)
-        proc.log = log
-        started.append(proc)
-        return proc
-    yield start
-    for proc in started:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-        if proc.stdout is not None:
-            proc.stdout.close()
-        proc.log.close()
-
-
-def output(proc) -> str:
-    proc.log.seek(0)
-    return proc.log.read()
-
-
 @pytest.mark.parametrize('executor_kind', ['single', 'events'])
 def test_controller_process_keeps_its_rate_under_a_kilohertz_flood_from_two_processes(
         executor_kind, local, processes, monkeypatch):
@@ -145,17 +106,16 @@ def test_controller_process_keeps_its_rate_under_a_kilohertz_flood_from_two_proc
     rate_hz = float(cob3('icm_controller')['rate_hz'])
     sources = list(cob3('icm_controller')['sources'])
     assert len(sources) == 4
-    controller = processes([str(BIN / 'icm_controller'), '--ros-args', '--params-file',
-                            str(CONFIG)])
-    fake = processes([str(BIN / 'fake_base'), '--ros-args', '--params-file', str(CONFIG)])
+    controller = processes('icm_controller', '--ros-args', '--params-file', str(CONFIG))
+    fake = processes('fake_base', '--ros-args', '--params-file', str(CONFIG))
     got = tap.got['wheel_commands']
     wait_for(executor, lambda: len(got) >= 10, timeout=30.0, what='wheel_commands flowing')
 
     # two processes, each flooding two of the four inputs (every input, the highest-priority
     # one with the largest speed: the controller follows it)
     start_at = time.time_ns() + int(START_DELAY_S * 1e9)
-    floods = [processes([sys.executable, '-c', FLOOD, ','.join(topics), str(FLOOD_HZ),
-                         str(FLOOD_S), str(vx), str(k), str(start_at)], stdout=subprocess.PIPE)
+    floods = [processes(sys.executable, '-c', FLOOD, ','.join(topics), str(FLOOD_HZ),
+                        str(FLOOD_S), str(vx), str(k), str(start_at), stdout=subprocess.PIPE)
               for k, (topics, vx) in enumerate([(sources[:2], 0.3), (sources[2:], 0.1)])]
     wait_for(executor, lambda: all(f.poll() is not None for f in floods),
              timeout=START_DELAY_S + FLOOD_S + 40.0, what='the floods to end')

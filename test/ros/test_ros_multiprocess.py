@@ -8,10 +8,8 @@ from __future__ import annotations
 import os
 from pathlib import Path
 import pty
-import random
 import select
 import signal
-import subprocess
 import sys
 import time
 
@@ -25,19 +23,10 @@ from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, Tap, wait_for
+from ros_testlib import CONFIG, Tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
-
-
-@pytest.fixture
-def domain(monkeypatch):
-    """Return a ROS_DOMAIN_ID of this test's own; discovery on localhost for everyone."""
-    domain_id = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
-    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain_id))
-    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-    return domain_id
 
 
 @pytest.fixture
@@ -56,32 +45,6 @@ def local(domain):
         executor.shutdown(timeout_sec=0.1)
         tap.destroy_node()
         rclpy.try_shutdown(context=ctx)
-
-
-@pytest.fixture
-def processes(tmp_path):
-    """Start executables; stop whatever is still running at the end (by its own pid)."""
-    started = []
-
-    def start(exe: str, *args: str, **kwargs) -> subprocess.Popen:
-        log = open(tmp_path / f'{exe}.{len(started)}.log', 'w+')
-        kwargs.setdefault('stdout', log)
-        kwargs.setdefault('stderr', log)
-        proc = subprocess.Popen([str(BIN / exe), *args], env=dict(os.environ), **kwargs)
-        proc.log = log
-        started.append(proc)
-        return proc
-    yield start
-    for proc in started:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(timeout=10)
-        proc.log.close()
-
-
-def output(proc) -> str:
-    proc.log.seek(0)
-    return proc.log.read()
 
 
 def stop(proc, executor, timeout: float = 10.0) -> int:

@@ -22,13 +22,12 @@ from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-from test_ros_multiprocess import domain, output, processes  # noqa: F401 - fixtures
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.core.base import BaseConfig
 from cob_icm_controller.core.guard import DEFAULT_LAG
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, Tap, wait_for
+from ros_testlib import CONFIG, Tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BASE = BaseConfig()
@@ -37,7 +36,7 @@ PARAMS = ('--ros-args', '--params-file', str(CONFIG))
 
 
 @pytest.fixture
-def watch(domain):  # noqa: F811 - the fixture imported above
+def watch(domain):
     """Yield (executor, tap) watching commands, joint states and diagnostics (wall clock)."""
     ctx = Context()
     rclpy.init(args=[], context=ctx, domain_id=domain,

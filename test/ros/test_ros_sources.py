@@ -7,7 +7,6 @@ of their own; the contexts talk over loopback on a domain of this test's own.
 from __future__ import annotations
 
 import os
-import random
 import time
 
 from geometry_msgs.msg import Twist, TwistStamped
@@ -26,9 +25,9 @@ MS50 = 50_000_000
 
 
 @pytest.fixture
-def contexts():
+def contexts(ros_domain_id):
     """Yield three contexts on one loopback domain of this test's own (the rig's first)."""
-    domain = random.Random(os.getpid() ^ time.monotonic_ns()).randint(120, 220)
+    domain = ros_domain_id
     kept = os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     made = []
