@@ -232,8 +232,7 @@ class WheelModulePlant:
         base = self.base
         a_steer, a_drive = base.max_steer_accel, base.max_drive_accel
         # per motor group: runs of steps of one segment [(segment or None, steps)], a step
-        # (h, tau0, tau1, reach, -reach, index) for steering, (h, tau1, reach, -reach,
-        # index) for the drives, (h, reach, -reach, index) for both when braking
+        # (h, tau0, tau1, reach, -reach, index); the taus are 0 when braking
         steer_plan, drive_plan = [], []
         run_active = False
         count = 0
@@ -257,13 +256,12 @@ class WheelModulePlant:
                     drive_plan.append((segment, drive_steps))
                 reach_s, reach_d = a_steer * h, a_drive * h
                 if braking:
-                    steer_steps.append((h, reach_s, -reach_s, count))
-                    drive_steps.append((h, reach_d, -reach_d, count))
+                    tau0 = tau1 = 0.0
                 else:
                     tau0 = t - since
                     tau1 = tau0 + h
-                    steer_steps.append((h, tau0, tau1, reach_s, -reach_s, count))
-                    drive_steps.append((h, tau1, reach_d, -reach_d, count))
+                steer_steps.append((h, tau0, tau1, reach_s, -reach_s, count))
+                drive_steps.append((h, tau0, tau1, reach_d, -reach_d, count))
                 count += 1
             t = t_next
         self.time = t
@@ -282,21 +280,22 @@ class WheelModulePlant:
         reach_s, reach_d = base.max_steer_accel * h, base.max_drive_accel * h
         if (self._active is None
                 or self.time - self._last_command_time > self.config.command_timeout):
-            self._integrate_plans([(None, [(h, reach_s, -reach_s, 0)])],
-                                  [(None, [(h, reach_d, -reach_d, 0)])], 1)
+            segment, tau0, tau1 = None, 0.0, 0.0
         else:
-            tau0 = self.time - self._active_since
+            segment, tau0 = self._active, self.time - self._active_since
             tau1 = tau0 + h
-            self._integrate_plans([(self._active, [(h, tau0, tau1, reach_s, -reach_s, 0)])],
-                                  [(self._active, [(h, tau1, reach_d, -reach_d, 0)])], 1)
+        self._integrate_plans([(segment, [(h, tau0, tau1, reach_s, -reach_s, 0)])],
+                              [(segment, [(h, tau0, tau1, reach_d, -reach_d, 0)])], 1)
 
     def _integrate_plans(self, steer_plan: list, drive_plan: list, count: int) -> None:
         """Integrate ``count`` steps, motor by motor, as planned by :meth:`advance_values`.
 
-        A run's segment is the (angle, rate, accel) reference in force (``tau`` counts from
-        its start), or None to brake to rest.  Within a step a motor's rate moves towards
-        its demand by at most ``accel * h`` (clipped when more was needed by over 1e-9
-        relative) and never beyond its limit.
+        A run's segment is the (angle, rate, accel) reference in force, a ('poly',
+        coefficients) one, or None to brake to rest (demand 0, within every rate limit);
+        a step is ``(h, tau0, tau1, reach, -reach, index)`` with ``tau`` counted from the
+        segment's start.  Within a step a motor's rate moves towards its demand by at most
+        ``accel * h`` (clipped when more was needed by over 1e-9 relative) and never beyond
+        its limit.
         """
         n = self.n
         rate, position = self._rate, self._position
@@ -311,77 +310,25 @@ class WheelModulePlant:
             for i in range(first, first + n):
                 r0, p = rate[i], position[i]
                 for segment, steps in plan:
-                    if segment is None:
-                        # braking: demand 0 is within the rate limit, only the accel clips
-                        for h, reach, nreach, j in steps:
-                            change = 0.0 - r0
-                            if change > reach:
-                                if change > reach * tol:
-                                    clipped[j] = True
-                                change = reach
-                            elif change < nreach:
-                                if change < nreach * tol:
-                                    clipped[j] = True
-                                change = nreach
-                            r1 = r0 + change
-                            p += 0.5 * (r0 + r1) * h
-                            r0 = r1
-                        continue
-                    if len(segment) == 2:       # ('poly', coefficients per motor)
+                    poly = segment is not None and len(segment) == 2
+                    if poly:                    # ('poly', coefficients per motor)
                         c = segment[1][i]
-                        for step in steps:
-                            h, reach, nreach, j = step[0], step[-3], step[-2], step[-1]
-                            tau1 = step[2] if steering else step[1]
+                    elif segment is not None:
+                        ref_angle, ref_rate, ref_accel = segment
+                        rr, ra = ref_rate[i], ref_accel[i]
+                        angle0, half_ra = ref_angle[i], 0.5 * ra
+                    for h, tau0, tau1, reach, nreach, j in steps:
+                        if segment is None:
+                            demand = 0.0
+                        elif poly:
                             demand = _poly_rate(c, tau1)
                             if steering:
-                                demand += gain * (_poly(c, step[1]) - p)
-                            if demand > limit:
-                                demand = limit
-                                clipped[j] = True
-                            elif demand < nlimit:
-                                demand = nlimit
-                                clipped[j] = True
-                            change = demand - r0
-                            if change > reach:
-                                if change > reach * tol:
-                                    clipped[j] = True
-                                change = reach
-                            elif change < nreach:
-                                if change < nreach * tol:
-                                    clipped[j] = True
-                                change = nreach
-                            r1 = r0 + change
-                            p += 0.5 * (r0 + r1) * h
-                            r0 = r1
-                        continue
-                    ref_angle, ref_rate, ref_accel = segment
-                    rr, ra = ref_rate[i], ref_accel[i]
-                    if steering:        # track the reference angle
-                        angle0, half_ra = ref_angle[i], 0.5 * ra
-                        for h, tau0, tau1, reach, nreach, j in steps:
+                                demand += gain * (_poly(c, tau0) - p)
+                        elif steering:          # track the reference angle
                             demand = rr + ra * tau1 + gain * (
                                 angle0 + (rr + half_ra * tau0) * tau0 - p)
-                            if demand > limit:
-                                demand = limit
-                                clipped[j] = True
-                            elif demand < nlimit:
-                                demand = nlimit
-                                clipped[j] = True
-                            change = demand - r0
-                            if change > reach:
-                                if change > reach * tol:
-                                    clipped[j] = True
-                                change = reach
-                            elif change < nreach:
-                                if change < nreach * tol:
-                                    clipped[j] = True
-                                change = nreach
-                            r1 = r0 + change
-                            p += 0.5 * (r0 + r1) * h
-                            r0 = r1
-                        continue
-                    for h, tau1, reach, nreach, j in steps:
-                        demand = rr + ra * tau1
+                        else:
+                            demand = rr + ra * tau1
                         if demand > limit:
                             demand = limit
                             clipped[j] = True
