@@ -49,15 +49,20 @@ def duration(text: str) -> float:
     return value
 
 
-def natural(text: str) -> int:
-    """Return an integer >= 0 (argparse type)."""
+def _integer(text: str, low: int) -> int:
+    """Return an integer >= ``low`` (the argparse types below)."""
     try:
         value = int(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f'must be >= 0, got {text!r}')
+    if value < low:
+        raise argparse.ArgumentTypeError(f'must be >= {low}, got {text!r}')
     return value
+
+
+def natural(text: str) -> int:
+    """Return an integer >= 0 (argparse type)."""
+    return _integer(text, 0)
 
 
 def port(text: str) -> int:
@@ -70,13 +75,25 @@ def port(text: str) -> int:
 
 def count(text: str) -> int:
     """Return an integer >= 1 (argparse type)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'not an integer: {text!r}') from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f'must be >= 1, got {text!r}')
-    return value
+    return _integer(text, 1)
+
+
+def add_run_options(parser: argparse.ArgumentParser, scenarios, controllers,
+                    controller_default: str | None = None) -> None:
+    """Add the options that choose a run: --scenario, --duration, --seed, --controller.
+
+    ``scenarios`` and ``controllers`` are the names to choose from; a ``controller_default``
+    of None leaves the choice to the parameter file.
+    """
+    parser.add_argument('--scenario', default='fig8', choices=sorted(scenarios),
+                        help='scenario (default fig8)')
+    parser.add_argument('--duration', type=duration, metavar='S',
+                        help='scenario length in s (default: the scenario\'s)')
+    parser.add_argument('--seed', type=natural, default=None, metavar='N',
+                        help='seed of the random scenarios (default 1)')
+    default_text = f' {controller_default}' if controller_default else ": the parameter file's"
+    parser.add_argument('--controller', default=controller_default, choices=sorted(controllers),
+                        help=f'controller core (default{default_text})')
 
 
 def _json_default(value):

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 import sys
 
-from .common import CliError, duration, format_metrics, json_text, natural, port, print_json
+from .common import CliError, add_run_options, format_metrics, json_text, port, print_json
 
 ORDER = 20
 
@@ -89,14 +89,7 @@ def register(sub) -> None:
                        'ROS_AUTOMATIC_DISCOVERY_RANGE says so); print the metrics measured '
                        'on the topics, write the bag and the figures. Exit status 0, or '
                        f'{EXIT_DATA_LOST} when the bag lacks messages the nodes published.')
-    p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS),
-                   help='scenario (default fig8)')
-    p.add_argument('--duration', type=duration, metavar='S',
-                   help='scenario length in s (default: the scenario\'s)')
-    p.add_argument('--seed', type=natural, default=None, metavar='N',
-                   help='seed of the random scenarios (default 1)')
-    p.add_argument('--controller', default=None, choices=sorted(CONTROLLERS),
-                   help='controller core (default: the parameter file\'s)')
+    add_run_options(p, SCENARIOS, CONTROLLERS)
     p.add_argument('--out', default='runs', metavar='DIR',
                    help='bag and figures go to DIR/<run-name>/ (default runs/)')
     p.add_argument('--fast', action='store_true',

@@ -4,7 +4,16 @@ from __future__ import annotations
 
 import sys
 
-from .common import CliError, count, csv_list, duration, format_metrics, natural, print_json
+from .common import (
+    CliError,
+    add_run_options,
+    count,
+    csv_list,
+    duration,
+    format_metrics,
+    natural,
+    print_json,
+)
 
 ORDER = 10
 
@@ -65,14 +74,7 @@ def register(sub) -> None:
     p = sub.add_parser('sim', help='closed loop without ROS: controller core + plant',
                        description='Run a scenario through a controller core and the '
                        'wheel-module plant (no ROS) and print the run\'s metrics.')
-    p.add_argument('--scenario', default='fig8', choices=sorted(SCENARIOS),
-                   help='scenario (default fig8)')
-    p.add_argument('--duration', type=duration, metavar='S',
-                   help='scenario length in s (default: the scenario\'s)')
-    p.add_argument('--seed', type=natural, default=None, metavar='N',
-                   help='seed of the random scenarios (default 1)')
-    p.add_argument('--controller', default='paper', choices=sorted(CONTROLLERS),
-                   help='controller core (default paper)')
+    add_run_options(p, SCENARIOS, CONTROLLERS, 'paper')
     p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
     p.add_argument('--json', action='store_true', help='print the metrics as one JSON object')
