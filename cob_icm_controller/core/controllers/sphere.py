@@ -228,6 +228,23 @@ def _least_squares(a0, a1, b):
     return [(m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det]
 
 
+def _hermite_weights(s, dt):
+    """Return the cubic Hermite weights over a cycle of ``dt`` s at its fraction ``s``.
+
+    The curve is ``c0 p0 + c1 m0 + c2 p1 + c3 m1`` (points p, derivatives m, from the
+    cycle's start to its end); its derivative weighs ``p0 - p1``, ``m0`` and ``m1`` by
+    ``d0, d1, d3``, its second derivative by ``e0, e1, e3`` (the weight of ``p1`` is minus
+    that of ``p0``).
+    """
+    s2, s3 = s * s, s * s * s
+    c0, c1 = 2.0 * s3 - 3.0 * s2 + 1.0, (s3 - 2.0 * s2 + s) * dt
+    c2, c3 = 3.0 * s2 - 2.0 * s3, (s3 - s2) * dt
+    d0, d1 = (6.0 * s2 - 6.0 * s) / dt, 3.0 * s2 - 4.0 * s + 1.0
+    d3 = 3.0 * s2 - 2.0 * s
+    e0, e1, e3 = (12.0 * s - 6.0) / (dt * dt), (6.0 * s - 4.0) / dt, (6.0 * s - 2.0) / dt
+    return c0, c1, c2, c3, d0, d1, d3, e0, e1, e3
+
+
 class SphereController(FastPathMixin, Controller):
     """The ICM on the unit sphere with wheel limits respected by construction.
 
@@ -756,12 +773,7 @@ class SphereController(FastPathMixin, Controller):
         diff = [a - c for a, c in zip(n0, n1)]
         for j in range(count + 1):
             s = j / count
-            s2, s3 = s * s, s * s * s
-            c0, c1 = 2.0 * s3 - 3.0 * s2 + 1.0, (s3 - 2.0 * s2 + s) * dt
-            c2, c3 = 3.0 * s2 - 2.0 * s3, (s3 - s2) * dt
-            d0, d1 = (6.0 * s2 - 6.0 * s) / dt, 3.0 * s2 - 4.0 * s + 1.0
-            d3 = 3.0 * s2 - 2.0 * s
-            e0, e1, e3 = (12.0 * s - 6.0) / (dt * dt), (6.0 * s - 4.0) / dt, (6.0 * s - 2.0) / dt
+            c0, c1, c2, c3, d0, d1, d3, e0, e1, e3 = _hermite_weights(s, dt)
             p0, p1, p2 = (c0 * a + c1 * b + c2 * c + c3 * e for a, b, c, e in zip(n0, m0, n1, m1))
             q0, q1, q2 = (d0 * f + d1 * b + d3 * e for f, b, e in zip(diff, m0, m1))
             r0, r1, r2 = (e0 * f + e1 * b + e3 * e for f, b, e in zip(diff, m0, m1))
@@ -818,12 +830,7 @@ class SphereController(FastPathMixin, Controller):
         for j in range(count + 1):
             s = j / count
             tau = s * dt
-            s2, s3 = s * s, s * s * s
-            c0, c1 = 2.0 * s3 - 3.0 * s2 + 1.0, (s3 - 2.0 * s2 + s) * dt
-            c2, c3 = 3.0 * s2 - 2.0 * s3, (s3 - s2) * dt
-            d0, d1 = (6.0 * s2 - 6.0 * s) / dt, 3.0 * s2 - 4.0 * s + 1.0
-            d3 = 3.0 * s2 - 2.0 * s
-            e0, e1, e3 = (12.0 * s - 6.0) / (dt * dt), (6.0 * s - 4.0) / dt, (6.0 * s - 2.0) / dt
+            c0, c1, c2, c3, d0, d1, d3, e0, e1, e3 = _hermite_weights(s, dt)
             p = [c0 * a + c1 * b + c2 * c + c3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
             pd = [d0 * (a - c) + d1 * b + d3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
             pdd = [e0 * (a - c) + e1 * b + e3 * e for a, b, c, e in zip(n0, m0, n1, m1)]
