@@ -79,11 +79,11 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from ..core.arbitration import Source, select_source
 from ..core.base import WheelCommand
 from ..core.feedback import JointFeedback
-from ..core.guard import OutputGuard, continuity_break, fresh_within
+from ..core.guard import OutputGuard, continuity_break
 from ..core.icm import icm_to_twist, twist_to_icm
 from . import convert
 from .controller_settings import ControllerSettings, build_settings
-from .cycle_log import CycleLog
+from .cycle_log import CycleLog, guard_command
 from .diagnostics import NodeDiagnostics
 from .forward import DRIVE_TOPIC, STEER_TOPIC, ForwardOutput, output_mode
 from .odometry import OdometryOutput
@@ -375,14 +375,6 @@ class IcmControllerNode(Node):
         self.last_command_stamp_ns = None
         return True
 
-    def _guarded(self, cmd: WheelCommand, now_ns: int) -> WheelCommand:
-        """Return the command held within the limits from the measured state (OutputGuard)."""
-        last = self.last_command_stamp_ns
-        elapsed = None if last is None else (now_ns - last) * 1e-9
-        fresh = fresh_within(self.feedback.wall_ns, time.monotonic_ns(),
-                             self.output_guard.period)
-        return self.output_guard.apply(cmd, self.feedback.state() if fresh else None, elapsed)
-
     def _watch_feedback(self, now_ns: int) -> None:
         """Note a loss of joint_states (command rest) and a return (restart from them)."""
         timeout = self.settings.feedback_timeout
@@ -557,7 +549,9 @@ class IcmControllerNode(Node):
         deadline = time.monotonic() + ramp_limit
         while time.monotonic() < deadline and not self._commanded_rest():
             stamp += int(round(period * 1e9))
-            cmd = self._guarded(self.controller.step(target, self.feedback.state()), stamp)
+            measured = self.feedback.state()
+            cmd, _, _ = guard_command(self.output_guard, self.controller.step(target, measured),
+                                      self.feedback, measured, stamp, self.last_command_stamp_ns)
             self._publish_command(cmd, stamp)
             time.sleep(period)
         if self.publish_rest():

@@ -40,11 +40,11 @@ from typing import Any, Sequence
 
 from sensor_msgs.msg import JointState
 
-from ..core.base import WheelCommand
+from ..core.base import WheelCommand, WheelState
 from ..core.guard import OutputGuard, fresh_within
 from .runtime import QOS
 
-__all__ = ['CycleLog', 'EXTRA_NAMES', 'REBUILT', 'RESEED', 'TOPIC']
+__all__ = ['CycleLog', 'EXTRA_NAMES', 'REBUILT', 'RESEED', 'TOPIC', 'guard_command']
 
 TOPIC = 'cycle_inputs'
 RESEED = 'reseed'
@@ -53,6 +53,21 @@ REBUILT = 'rebuilt'
 EXTRA_NAMES = ('target_rho', 'target_phi', 'target_theta', 'elapsed', 'guard_elapsed',
                'guard_measured', 'guard_previous', 'guard_period', 'guard_lag',
                'guard_corrected')
+
+
+def guard_command(guard: OutputGuard, raw: WheelCommand, feedback: Any, measured: WheelState,
+                  now_ns: int, last_command_ns: int | None
+                  ) -> tuple[WheelCommand, float | None, bool]:
+    """Return ``guard.apply``'s command for the core's ``raw``, its time step and freshness.
+
+    The time step is the time since the previously published command (``last_command_ns``;
+    None: none since the core was re-seeded); ``measured`` (``feedback.state()``) bounds the
+    command only while every joint was measured within the guard's period (on the steady
+    clock, ``feedback.wall_ns``).  Returns (command, time step in s or None, fresh).
+    """
+    elapsed = None if last_command_ns is None else (now_ns - last_command_ns) * 1e-9
+    fresh = fresh_within(feedback.wall_ns, time.monotonic_ns(), guard.period)
+    return guard.apply(raw, measured if fresh else None, elapsed), elapsed, fresh
 
 
 class CycleLog:
@@ -88,11 +103,10 @@ class CycleLog:
         measured = feedback.state()
         raw = controller.step(target, measured)
         self._controller, self._last = controller, controller.last
-        guard_elapsed = None if last_command_ns is None else (now_ns - last_command_ns) * 1e-9
-        fresh = fresh_within(feedback.wall_ns, time.monotonic_ns(), guard.period)
         had_previous = guard.previous is not None
         corrected = guard.corrected
-        command = guard.apply(raw, measured if fresh else None, guard_elapsed)
+        command, guard_elapsed, fresh = guard_command(guard, raw, feedback, measured, now_ns,
+                                                      last_command_ns)
         elapsed = math.nan if self._last_ns is None else (now_ns - self._last_ns) * 1e-9
         self._last_ns = now_ns
         if self.publisher.get_subscription_count():
