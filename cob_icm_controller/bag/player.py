@@ -28,6 +28,7 @@ names are absolute and are published as recorded.
 
 from __future__ import annotations
 
+from contextlib import suppress
 from dataclasses import dataclass
 import math
 import time
@@ -429,15 +430,11 @@ class Player:
         for route in self._routes.values():
             if route.publisher is not None and id(route.publisher) not in seen:
                 seen.add(id(route.publisher))
-                try:
+                with suppress(Exception):       # the node may be gone
                     node.destroy_publisher(route.publisher)
-                except Exception:       # noqa: BLE001 - the node may be gone
-                    pass
         if self._owns_node:
-            try:
+            with suppress(Exception):
                 node.destroy_node()
-            except Exception:           # noqa: BLE001
-                pass
 
     def __enter__(self) -> 'Player':
         """Return the player."""

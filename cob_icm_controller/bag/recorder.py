@@ -26,6 +26,7 @@ The recorder never spins by itself: add :attr:`Recorder.node` to an executor.
 
 from __future__ import annotations
 
+from contextlib import suppress
 import os
 from pathlib import Path
 import threading
@@ -291,26 +292,20 @@ class Recorder:
         self._closed = True
         node = self._node
         for timer in (self._discovery_timer, self._flush_timer):
-            try:
-                if timer is not None:
+            if timer is not None:
+                with suppress(Exception):       # the node may be gone already
                     node.destroy_timer(timer)
-            except Exception:       # noqa: BLE001 - the node may be gone already
-                pass
         self._discovery_timer = self._flush_timer = None
         for sub in self._subscriptions.values():
-            try:
+            with suppress(Exception):
                 node.destroy_subscription(sub)
-            except Exception:       # noqa: BLE001
-                pass
         self._subscriptions.clear()
         try:
             self._writer.close()
         finally:
             if self._owns_node:
-                try:
+                with suppress(Exception):
                     node.destroy_node()
-                except Exception:   # noqa: BLE001
-                    pass
 
     def __enter__(self) -> 'Recorder':
         """Start and return the recorder."""
