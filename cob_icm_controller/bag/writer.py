@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import os
 from pathlib import Path
 import shutil
@@ -139,20 +140,16 @@ def _qos_dicts(qos_profile: Any) -> list[dict[str, Any]]:
 # ----------------------------------------------------------------------------------------
 
 
+@dataclass(slots=True, eq=False)
 class _Topic:
     """Book-keeping for one recorded topic."""
 
-    __slots__ = ('name', 'type_name', 'qos', 'type_hash', 'channel_id', 'count')
-
-    def __init__(self, name: str, type_name: str, qos: list[dict[str, Any]],
-                 hash_string: str, channel_id: int) -> None:
-        """Store the topic's description."""
-        self.name = name
-        self.type_name = type_name
-        self.qos = qos
-        self.type_hash = hash_string
-        self.channel_id = channel_id
-        self.count = 0
+    name: str
+    type_name: str
+    qos: list[dict[str, Any]]
+    type_hash: str
+    channel_id: int
+    count: int = 0
 
 
 class BagWriter:
