@@ -272,21 +272,6 @@ class WheelModulePlant:
         pos, rate = self._position, self._rate
         return pos[:n], rate[:n], pos[n:], rate[n:]
 
-    def _integrate(self, h: float) -> None:
-        """Integrate one step of ``h`` seconds from the current time (no schedule)."""
-        if h <= 0.0:
-            return
-        base = self.base
-        reach_s, reach_d = base.max_steer_accel * h, base.max_drive_accel * h
-        if (self._active is None
-                or self.time - self._last_command_time > self.config.command_timeout):
-            segment, tau0, tau1 = None, 0.0, 0.0
-        else:
-            segment, tau0 = self._active, self.time - self._active_since
-            tau1 = tau0 + h
-        self._integrate_plans([(segment, [(h, tau0, tau1, reach_s, -reach_s, 0)])],
-                              [(segment, [(h, tau0, tau1, reach_d, -reach_d, 0)])], 1)
-
     def _integrate_plans(self, steer_plan: list, drive_plan: list, count: int) -> None:
         """Integrate ``count`` steps, motor by motor, as planned by :meth:`advance_values`.
 
