@@ -33,6 +33,8 @@ setup(
     extras_require={
         'ros': ROS_WHEELS,
         'test': ['pytest>=8', 'hypothesis>=6.100', 'rosbags>=0.10', 'mcap-ros2-support>=0.5',
+                 # two test workers (pytest.ini); the wall-clock tests share one of them
+                 'pytest-xdist>=3.5',
                  # test/test_lint.py, configured in ruff.toml
                  'ruff>=0.6',
                  'websockets',  # a real WebSocket client for the live-view test

@@ -20,3 +20,22 @@ def ros_domain_id():
     """Return a ROS_DOMAIN_ID held by this test alone on the machine (see ros_domains.py)."""
     with held_domain_id() as domain:
         yield domain
+
+
+def pytest_collection_modifyitems(config, items):
+    """Put the tests that start ROS processes or follow the wall clock into one xdist group.
+
+    They run one after the other on one worker, as they would alone, while the tests that
+    only compute run on the other; they come first so that their worker starts with them.
+    """
+    group = pytest.mark.xdist_group('wall_clock')
+    timed = []
+    for item in items:
+        path = item.path.as_posix()
+        if (item.get_closest_marker('multiprocess') or item.get_closest_marker('wall_clock')
+                or '/test/ros/' in path):
+            item.add_marker(group)
+            timed.append(item)
+    others = [item for item in items if item not in timed]
+    items[:] = timed + others
+

@@ -16,9 +16,42 @@ import numpy as np
 from cob_icm_controller.core.angles import diff, wrap_scalar
 from cob_icm_controller.core.base import BaseModel, WheelCommand
 from cob_icm_controller.core.icm import icm_to_twist
-from cob_icm_controller.core.potential import attractive_force, repulsive_force
+from cob_icm_controller.core.potential import PotentialGains
 
 HALF_PI = 0.5 * np.pi
+
+
+def repulsive_force(x, singular, gains: PotentialGains) -> np.ndarray:
+    """Return the summed repulsive force F_S (eq 18) at ICM points x (..., 2): (..., 2).
+
+    Inside r_0 each singularity pushes along the gradient of r_IS, away from itself; the
+    magnitude is bounded at r_IS = 1e-9 so that the force stays finite on the point itself.
+    """
+    x = np.asarray(x, dtype=float)[..., None, :]
+    dphi = diff(x[..., 0], singular[:, 0])
+    dtheta = x[..., 1] - singular[:, 1]
+    r = np.maximum(np.sqrt((dphi / gains.a) ** 2 + (dtheta / gains.b) ** 2), 1e-9)
+    # eta (1/r - 1/r_0) / r^2 times d r / d x = (dphi / a^2, dtheta / b^2) / r
+    scale = np.maximum(gains.eta * (1.0 / r - 1.0 / gains.r_0), 0.0) / (r * r * r)
+    return np.stack([(scale * dphi).sum(-1) / gains.a ** 2,
+                     (scale * dtheta).sum(-1) / gains.b ** 2], axis=-1)
+
+
+def attractive_force(x, x_dot, x_target, gains: PotentialGains):
+    """Return (F_T, x_dot_d, nu) of eq 19-21 for ICM x, its rate x_dot and target x_target.
+
+    All three are (phi, theta) pairs; the phi error is wrapped so that the ICM is pulled the
+    short way round.  Returns F_T and x_dot_d as arrays of shape (2,), nu as a float.
+    """
+    e_phi = wrap_scalar(float(x_target[0]) - float(x[0]))
+    e_theta = float(x_target[1]) - float(x[1])
+    gain = gains.k_p / gains.k_nu
+    d_phi, d_theta = gain * e_phi, gain * e_theta                               # eq 20
+    speed = math.hypot(d_phi, d_theta)
+    nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0                  # eq 21
+    force = np.array([-gains.k_nu * (float(x_dot[0]) - nu * d_phi),              # eq 19
+                      -gains.k_nu * (float(x_dot[1]) - nu * d_theta)])
+    return force, np.array([d_phi, d_theta]), nu
 
 
 def steer_angles(model: BaseModel, axis_velocity, current):

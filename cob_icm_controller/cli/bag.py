@@ -96,6 +96,12 @@ class _StopSignals:
             self._previous = None
 
 
+def _add_ros_args(parser, examples: str, node: str) -> None:
+    """Add ``--ros-args``: everything after it goes to rcl for the command's node."""
+    parser.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args', default=None,
+                        help=f'ROS arguments ({examples}) for the {node} node')
+
+
 def _ros_context(ros_args: list[str] | None) -> Any:
     """Return an initialised rclpy Context (never reading sys.argv, no rclpy signal handlers)."""
     from rclpy.context import Context
@@ -400,8 +406,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--duration', type=positive, metavar='S', help='stop after S seconds')
     p.add_argument('--use-sim-time', action='store_true',
                    help='log times from /clock (simulated time)')
-    p.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args', default=None,
-                   help='ROS arguments (remaps, namespace, ...) for the recorder node')
+    _add_ros_args(p, 'remaps, namespace, ...', 'recorder')
     p.set_defaults(func=cmd_record)
 
     p = subparsers.add_parser('replay', help='republish a bag with its recorded timing',
@@ -437,8 +442,7 @@ def register(subparsers: Any) -> None:
     p.add_argument('--namespace', default=None, metavar='NS',
                    help='--check: namespace of the recorded run')
     p.add_argument('--json', action='store_true', help='--check: print the report as JSON')
-    p.add_argument('--ros-args', nargs=argparse.REMAINDER, dest='ros_args', default=None,
-                   help='ROS arguments (namespace, ...) for the player node')
+    _add_ros_args(p, 'namespace, ...', 'player')
     p.set_defaults(func=cmd_replay)
 
     p = subparsers.add_parser('plot', help="the paper's figures from a recorded run",

@@ -39,7 +39,7 @@ def cmd_demo(args) -> int:
                           config=args.config, progress=True, foxglove=args.foxglove)
     except DemoError as exc:
         raise CliError(str(exc)) from None
-    figures = draw_figures(result)
+    figures = [] if args.no_figures else draw_figures(result)
     out = sys.stderr if args.json else sys.stdout
     m = result.metrics
     mode = 'simulated time, lockstep' if args.fast else 'real time'
@@ -99,6 +99,9 @@ def register(sub) -> None:
                    'goes to stderr)')
     p.add_argument('--config', default=None, metavar='FILE',
                    help='parameter file or layout name (default: config/cob3.yaml)')
+    p.add_argument('--no-figures', action='store_true',
+                   help='print the metrics and write the bag, without the figures and '
+                   'their metrics.json (`cob-icm plot BAG` draws the figures later)')
     p.add_argument('--foxglove', nargs='?', const=8765, default=None, type=port,
                    metavar='PORT', help='also serve the run live to the Foxglove app on '
                    'ws://127.0.0.1:PORT (default 8765)')

@@ -218,7 +218,7 @@ class BaseModel:
     # ------------------------------------------------- per-cycle work (lists)
     # The controllers' per-cycle work on N ~ 4 wheels, written with Python floats: numpy's
     # per-call overhead outweighs its arithmetic on arrays that small.  The tests hold each
-    # to an array form of the same equation (test/core/numpy_oracles.py).
+    # to an array form of the same equation (test/numpy_oracles.py).
 
     def geometry_lists(self) -> tuple[list, list]:
         """Return the steering-axis positions as two lists of floats ``(x, y)``."""

@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from .angles import TWO_PI, diff, wrap_scalar
+from .angles import TWO_PI, diff
 from .base import _check_range
 from .parameters import bounds as _bounds, default as _default
 
@@ -56,43 +56,11 @@ def repulsive_potential(x, singular, gains: PotentialGains) -> np.ndarray:
     return np.where(r <= gains.r_0, u, 0.0).sum(-1)
 
 
-def repulsive_force(x, singular, gains: PotentialGains) -> np.ndarray:
-    """Return the summed repulsive force F_S (eq 18) at ICM points x (..., 2): (..., 2).
-
-    Inside r_0 each singularity pushes along the gradient of r_IS, away from itself; the
-    magnitude is bounded at r_IS = 1e-9 so that the force stays finite on the point itself.
-    """
-    x = np.asarray(x, dtype=float)[..., None, :]
-    dphi = diff(x[..., 0], singular[:, 0])
-    dtheta = x[..., 1] - singular[:, 1]
-    r = np.maximum(np.sqrt((dphi / gains.a) ** 2 + (dtheta / gains.b) ** 2), 1e-9)
-    # eta (1/r - 1/r_0) / r^2 times d r / d x = (dphi / a^2, dtheta / b^2) / r
-    scale = np.maximum(gains.eta * (1.0 / r - 1.0 / gains.r_0), 0.0) / (r * r * r)
-    return np.stack([(scale * dphi).sum(-1) / gains.a ** 2,
-                     (scale * dtheta).sum(-1) / gains.b ** 2], axis=-1)
-
-
-def attractive_force(x, x_dot, x_target, gains: PotentialGains):
-    """Return (F_T, x_dot_d, nu) of eq 19-21 for ICM x, its rate x_dot and target x_target.
-
-    All three are (phi, theta) pairs; the phi error is wrapped so that the ICM is pulled the
-    short way round.  Returns F_T and x_dot_d as arrays of shape (2,), nu as a float.
-    """
-    e_phi = wrap_scalar(float(x_target[0]) - float(x[0]))
-    e_theta = float(x_target[1]) - float(x[1])
-    gain = gains.k_p / gains.k_nu
-    d_phi, d_theta = gain * e_phi, gain * e_theta                               # eq 20
-    speed = math.hypot(d_phi, d_theta)
-    nu = min(1.0, gains.v_max / speed) if speed > 0.0 else 1.0                  # eq 21
-    force = np.array([-gains.k_nu * (float(x_dot[0]) - nu * d_phi),              # eq 19
-                      -gains.k_nu * (float(x_dot[1]) - nu * d_theta)])
-    return force, np.array([d_phi, d_theta]), nu
-
-
-# ---------------------------------------------------------- scalar fast paths (floats)
-# The paper controller's per-cycle work with Python floats: on 2N ~ 8 singular points numpy's
-# per-call overhead was most of the cost.  Same operations in the same order as the numpy
-# functions above, so the same results to the last bit (test/core/test_fastpath.py).
+# ------------------------------------------------------------------- forces (floats)
+# The forces of the paper controller's cycle, computed with Python floats: on 2N ~ 8
+# singular points numpy's per-call overhead would be most of the cost.  The tests hold them
+# to the array form of eq 18 (test/numpy_oracles.py), with the same operations in the same
+# order, so to the last bit.
 
 def pairwise_sum(values) -> float:
     """Sum a list of floats in exactly numpy's order (``np.add.reduce``'s pairwise sum).
@@ -128,7 +96,7 @@ def pairwise_sum(values) -> float:
 
 
 def repulsive_force_scalar(phi: float, theta: float, singular, gains: PotentialGains):
-    """Return :func:`repulsive_force` at one ICM (phi, theta) as two floats.
+    """Return the summed repulsive force F_S (eq 18) at one ICM (phi, theta) as two floats.
 
     ``singular`` is a sequence of (phi, theta) pairs of floats (``points.tolist()``).
     Points clearly outside r_0 (r_IS^2 above r_0^2 (1 + 1e-6), far beyond rounding) push

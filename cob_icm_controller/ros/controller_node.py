@@ -87,7 +87,7 @@ from .cycle_log import CycleLog, guard_command
 from .diagnostics import NodeDiagnostics
 from .forward import DRIVE_TOPIC, STEER_TOPIC, ForwardOutput, output_mode
 from .odometry import OdometryOutput
-from .params import CONTROLLER, ParameterGuard, build_or_raise, declare
+from .params import CONTROLLER, ParameterGuard, build_or_raise, declared_settings
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 from .scene import SceneOutput
 from .sources import CommandInputs, source_types
@@ -128,11 +128,11 @@ class IcmControllerNode(Node):
         super().__init__(node_name, context=context, namespace=namespace,
                          parameter_overrides=parameter_list(overrides, context),
                          **node_options)
-        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        #: one message per key and second (rclpy's throttle_duration_sec is costly even
+        #: when it suppresses)
         self._throttle = LogThrottle(1.0)
         # parameters: declared with their descriptors, validated by the core
-        values = declare(self, CONTROLLER)
-        self.settings = build_or_raise(build_settings, values)
+        values, self.settings = declared_settings(self, CONTROLLER, build_settings)
         s = self.settings
         # the node clock, read as the system clock (time.time_ns, the CLOCK_REALTIME rcl's
         # ROS time reads) while no simulated time overrides it: rclpy's Clock.now() costs

@@ -70,7 +70,7 @@ from ..core.plant import WheelModulePlant
 from . import convert
 from .diagnostics import NodeDiagnostics
 from .forward import ForwardInput
-from .params import FAKE_BASE, ParameterGuard, build_or_raise, declare
+from .params import FAKE_BASE, ParameterGuard, declared_settings
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 from .watch import SourceLock
 
@@ -127,10 +127,10 @@ class FakeBaseNode(Node):
         super().__init__(node_name, context=context, namespace=namespace,
                          parameter_overrides=parameter_list(overrides, context),
                          **node_options)
-        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        #: one message per key and second (rclpy's throttle_duration_sec is costly even
+        #: when it suppresses)
         self._throttle = LogThrottle(1.0)
-        values = declare(self, FAKE_BASE)
-        self.settings = build_or_raise(FakeBaseSettings, values)
+        _, self.settings = declared_settings(self, FAKE_BASE, FakeBaseSettings)
         s = self.settings
         self.model = BaseModel(s.base)
         n = s.base.n_wheels

@@ -180,6 +180,16 @@ def build_or_raise(build: Callable[[dict], Any], values: dict) -> Any:
         raise ParameterError(' '.join(str(exc).split())) from None
 
 
+def declared_settings(node: Node, specs: Sequence[Spec],
+                      build: Callable[[dict], Any]) -> tuple[dict, Any]:
+    """Declare the node's parameters; return their values and the settings built from them.
+
+    See :func:`build_or_raise` for the error.
+    """
+    values = declare(node, specs)
+    return values, build_or_raise(build, values)
+
+
 class ParameterGuard:
     """Validate runtime changes by building the complete settings; apply them in one piece.
 

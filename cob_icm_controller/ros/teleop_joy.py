@@ -43,7 +43,8 @@ class JoyTeleopNode(Node):
         super().__init__(node_name, context=context, namespace=namespace,
                          parameter_overrides=parameter_list(overrides, context),
                          **node_options)
-        #: rclpy's throttle_duration_sec costs ~1.7 ms a call even when it suppresses
+        #: one message per key and second (rclpy's throttle_duration_sec is costly even
+        #: when it suppresses)
         self._throttle = LogThrottle(1.0)
         self._values = declare(self, TELEOP_JOY)
         self._apply(self._values)

@@ -22,6 +22,9 @@ from cob_icm_controller.bag.check import check_run
 BIN = Path(sys.executable).parent
 CONFIG = str(REPO_ROOT / 'config' / 'cob3.yaml')
 
+# a real-time demo and processes on the wall clock
+pytestmark = pytest.mark.wall_clock
+
 
 def _only_bag(out: Path) -> Path:
     """Return the one bag directory under out."""
@@ -35,9 +38,9 @@ def realtime_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """Return the bag of a real-time `cob-icm demo` (wall clock, its own executors)."""
     out = tmp_path_factory.mktemp('realtime')
     result = subprocess.run(
-        [str(BIN / 'cob-icm'), 'demo', '--scenario', 'fig8', '--duration', '3', '--out',
-         str(out)], capture_output=True, text=True, timeout=120, cwd=str(REPO_ROOT),
-        env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'))
+        [str(BIN / 'cob-icm'), 'demo', '--scenario', 'fig8', '--duration', '3',
+         '--no-figures', '--out', str(out)], capture_output=True, text=True, timeout=120,
+        cwd=str(REPO_ROOT), env=child_env(ROS_AUTOMATIC_DISCOVERY_RANGE='OFF'))
     assert result.returncode == 0, result.stderr[-2000:]
     return _only_bag(out)
 

@@ -16,7 +16,6 @@ from cob_icm_controller.core.plant import PlantConfig, WheelModulePlant
 from cob_icm_controller.core.potential import (
     PotentialGains,
     pairwise_sum,
-    repulsive_force,
     repulsive_force_scalar,
 )
 from cob_icm_controller.core.scenarios import make_scenario
@@ -58,7 +57,7 @@ def test_scalar_repulsion_equals_numpy(phi, theta, point, closeness, layout):
         if closeness < 0.25 else singular[k] + closeness * 1e-3
     gains = PotentialGains()
     f = repulsive_force_scalar(float(x[0]), float(x[1]), singular.tolist(), gains)
-    _same(f, repulsive_force(x, singular, gains))
+    _same(f, oracle.repulsive_force(x, singular, gains))
 
 
 @given(angle, theta_value, rate, rate, layouts)

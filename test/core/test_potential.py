@@ -10,11 +10,10 @@ import pytest
 from cob_icm_controller.core.angles import diff
 from cob_icm_controller.core.potential import (
     PotentialGains,
-    attractive_force,
     ellipsoidal_distance,
-    repulsive_force,
     repulsive_potential,
 )
+from numpy_oracles import attractive_force, repulsive_force
 
 GAINS = PotentialGains()
 SINGLE = np.array([[0.9, 1.28]])

@@ -97,3 +97,14 @@ def test_cli_demo_answers_bad_arguments_with_one_line(argv, status, text, capsys
     assert got == status
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and text in err[0]
+
+
+def test_cli_demo_without_figures_writes_the_bag_only(tmp_path, capsys):
+    status = cli.main(['demo', '--fast', '--json', '--no-figures', '--duration', '1',
+                       '--out', str(tmp_path)])
+    data = json.loads(capsys.readouterr().out)
+    assert status == 0 and data['cycles'] == 20
+    bag = Path(data['bag'])
+    assert (bag / 'metadata.yaml').is_file()
+    assert not (bag / 'figures').exists()
+

@@ -100,7 +100,8 @@ def _demo(tmp_path, domain_id: int, discovery: str | None) -> dict:
     if discovery is not None:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery
     proc = subprocess.run([str(BIN / 'cob-icm'), 'demo', '--fast', '--scenario', 'fig8',
-                           '--json', '--out', str(tmp_path / (discovery or 'default'))],
+                           '--json', '--no-figures', '--out',
+                           str(tmp_path / (discovery or 'default'))],
                           env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stderr[-2000:]
     return json.loads(proc.stdout.strip().splitlines()[-1])

@@ -109,18 +109,24 @@ def test_rate_limits_are_enforced(rig):
     np.testing.assert_allclose(final.drive_rate, -BASE.max_drive_rate)
 
 
-def test_publishes_clock_paced_by_the_real_time_factor(context, executor):
+@pytest.mark.parametrize('factor', [0.5, 4.0])
+def test_publishes_clock_paced_by_the_real_time_factor(context, executor, factor):
     fake = FakeBaseNode(context=context, overrides={**cob3('fake_base'), 'publish_clock': True,
-                                                    'real_time_factor': 4.0})
+                                                    'real_time_factor': factor})
     tap = Tap(context, {'/clock': Clock, 'joint_states': JointState}, use_sim_time=False)
     executor.add_node(fake)
     executor.add_node(tap)
     wait_for(executor, lambda: len(tap.got['/clock']) >= 1, what='first /clock')
     wall0, sim0 = time.monotonic(), fake.sim_time_ns
-    wait_for(executor, lambda: fake.sim_time_ns - sim0 >= 2_000_000_000, timeout=10.0,
-             what='2 s of simulated time')
+    sim_s = 2.0 if factor > 1.0 else 1.0
+    wait_for(executor, lambda: fake.sim_time_ns - sim0 >= sim_s * 1e9, timeout=10.0,
+             what=f'{sim_s} s of simulated time')
     ratio = (fake.sim_time_ns - sim0) * 1e-9 / (time.monotonic() - wall0)
-    assert 2.0 < ratio < 4.5
+    # never ahead of the factor; at half real time (50 steps a second) it keeps up on any
+    # machine, at four times a loaded one may fall behind
+    assert ratio < 1.1 * factor
+    if factor < 1.0:
+        assert ratio > 0.8 * factor
     clocks = np.array([convert.stamp_ns(m.clock) for m in tap.got['/clock']])
     assert set(np.diff(clocks)) == {10_000_000}               # steps of 1 / rate_hz
     js = [convert.stamp_ns(m.header.stamp) for m in tap.got['joint_states']]
