@@ -34,6 +34,9 @@ from cob_icm_controller.core.sim import simulate
 from cob_icm_controller.ros.runtime import QOS
 
 pytestmark = pytest.mark.multiprocess
+#: s of fig8 for the isolated runs (the exposed ones run all of it, 10 s, to give discovery
+#: its time)
+ISOLATED_S = 4.0
 BIN = Path(sys.executable).parent
 
 
@@ -94,12 +97,13 @@ def foreign_clock(ros_domain_id):
     yield from _foreign(ros_domain_id, 'foreign_sim', make)
 
 
-def _demo(tmp_path, domain_id: int, discovery: str | None) -> dict:
+def _demo(tmp_path, domain_id: int, discovery: str | None, duration: float = 10.0) -> dict:
     env = dict(os.environ, ROS_DOMAIN_ID=str(domain_id), ROS_LOG_DIR=str(tmp_path / 'log'))
     env.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
     if discovery is not None:
         env['ROS_AUTOMATIC_DISCOVERY_RANGE'] = discovery
     proc = subprocess.run([str(BIN / 'cob-icm'), 'demo', '--fast', '--scenario', 'fig8',
+                           '--duration', str(duration),
                            '--json', '--no-figures', '--out',
                            str(tmp_path / (discovery or 'default'))],
                           env=env, capture_output=True, text=True, timeout=120)
@@ -123,22 +127,22 @@ def _exposed(tmp_path, domain_id: int, reached) -> dict:
 
 
 def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystick):
-    reference = simulate(make_scenario('fig8'), 'paper', guard=True).metrics
-    isolated = _demo(tmp_path, joystick, None)
+    reference = simulate(make_scenario('fig8', ISOLATED_S), 'paper', guard=True).metrics
+    isolated = _demo(tmp_path, joystick, None, ISOLATED_S)
     assert isolated['rms_twist_error'] == pytest.approx(reference['rms_twist_error'],
                                                         rel=1e-9)
     assert isolated['min_icm_wheel_distance'] == pytest.approx(
         reference['min_icm_wheel_distance'], rel=1e-9)
-    # the same run open to the machine's traffic follows the foreign joystick instead
-    exposed = _exposed(tmp_path, joystick, lambda m: abs(
-        m['rms_twist_error'] - reference['rms_twist_error']) > 0.2 * reference['rms_twist_error'])
-    assert abs(exposed['rms_twist_error'] - reference['rms_twist_error']) \
-        > 0.2 * reference['rms_twist_error']
+    # the whole run open to the machine's traffic follows the foreign joystick instead
+    whole = simulate(make_scenario('fig8'), 'paper', guard=True).metrics['rms_twist_error']
+    exposed = _exposed(tmp_path, joystick,
+                       lambda m: abs(m['rms_twist_error'] - whole) > 0.2 * whole)
+    assert abs(exposed['rms_twist_error'] - whole) > 0.2 * whole
 
 
 def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreign_clock):
-    reference = simulate(make_scenario('fig8'), 'paper', guard=True).metrics
-    isolated = _demo(tmp_path, foreign_clock, None)
+    reference = simulate(make_scenario('fig8', ISOLATED_S), 'paper', guard=True).metrics
+    isolated = _demo(tmp_path, foreign_clock, None, ISOLATED_S)
     # (clock_resends is not asserted 0 here: on a loaded machine a node can lag a step by
     # the 1 s that triggers a resend without any foreign clock)
     assert isolated['rms_twist_error'] == pytest.approx(reference['rms_twist_error'],

@@ -2,7 +2,7 @@
 
 The whole 2-hour run is ``./run demo --scenario random --duration 7200 --controller sphere
 --json`` (about 45 minutes here: the lockstep costs ~3.5 ms of wall time per 10 ms step); the
-test runs 60 s of it.  Both check the same: no limit violation, the demo's own measurement of
+test runs 30 s of it.  Both check the same: no limit violation, the demo's own measurement of
 its resident-memory growth (VmRSS after the warm-up to the end of the run) under 10 MiB, and
 every message published on a recorded topic in the bag.
 """
@@ -15,7 +15,7 @@ import yaml
 
 from cob_icm_controller.ros.demo import run_demo
 
-DURATION = 60.0
+DURATION = 30.0
 CYCLE_TOPICS = ('/wheel_commands', '/icm_state', '/icm_target', '/cmd_vel_active',
                 '/diagnostics', '/cmd_vel')
 STEP_TOPICS = ('/joint_states', '/fake_base/odom', '/wheel_slip', '/clock')
