@@ -1,12 +1,9 @@
 """The sphere controller's float fast path gives numpy's numbers.
 
-``SphereController._plan`` runs on Python floats (numpy only for the BLAS products).  Here
-the same plan is composed of numpy operations, as the controller computed it before the
-fast path (``_Reference``), and both must agree on states met in closed loop and on random
-ones, on three layouts.  On the machine it was written on they agree to the last bit (the
-float sums follow the order of that OpenBLAS build's kernels); the test allows rounding
-(1e-9 relative), so that another CPU's BLAS kernels, which may sum in another order or with
-fused multiply-adds, do not fail it — a wrong formula is off by far more.
+``SphereController._plan`` runs on Python floats (numpy only for matrix products).  Here
+the same plan is composed of numpy operations (``_Reference``), and both must agree on
+states met in closed loop and on random ones, on three layouts, within rounding (1e-9
+relative: the two sum in different orders; a wrong formula is off by far more).
 """
 
 import dataclasses

@@ -23,13 +23,10 @@ where the previous one ended, so a plant that honours accelerations follows it e
    the limits hold for every command whatever happens (counted in ``clipped_cycles``).
 
 How it is computed.  N is 3 to 6 wheels and the vectors have 3 components: numpy's
-per-call overhead was most of a cycle's cost, so the cycle runs on Python floats (lists),
-with the same floating-point operations in the same order as the numpy expressions they
-replace, so that the results are the same to the last bit on the machine this was
-written on (test/core/test_sphere_fast.py compares them with a numpy reference to 1e-9
-relative, so that another CPU's BLAS kernels do not fail it).  What stays in numpy are the
-matrix products with two or three terms per element: OpenBLAS computes those with fused
-multiply-adds, which Python (before 3.13) cannot reproduce.
+per-call overhead would be most of a cycle's cost, so the cycle runs on Python floats
+(lists); the products of several vectors with one matrix are one numpy call.  The tests
+hold the cycle to an array form of the same equations (test/core/test_sphere_fast.py, to
+1e-9 relative).
 """
 
 from __future__ import annotations
@@ -42,44 +39,24 @@ from ..base import WheelCommand, WheelState
 from .common import FIT_TOLERANCE, Controller, FastPathMixin, align_step
 from .gains import SphereGains
 
-# Dot products written out as numpy's BLAS (OpenBLAS ddot) forms them, so that every bit
-# matches: a contiguous vector is summed from 0.0 left to right; a column of an (N, 2)
-# array (a strided vector) in blocks of four as p0 + p2 and p1 + p3 into two partial sums,
-# the rest into the first, the two added at the end.  (That is what the OpenBLAS kernels
-# numpy ships with do here; another build may differ in the last bit.)
-
 
 def _dot(a, b):
-    """Return a @ b of two 3-vectors, as numpy computes it."""
-    return 0.0 + a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+    """Return the dot product of two 3-vectors."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def _dot2(a, b):
-    """Return a @ b of two 2-vectors, as numpy computes it."""
-    return 0.0 + a[0] * b[0] + a[1] * b[1]
+    """Return the dot product of two 2-vectors."""
+    return a[0] * b[0] + a[1] * b[1]
 
 
 def _column_dot(a, b):
-    """Return a @ b for a column of an (N, 2) array (strided) and an N-vector, as numpy."""
-    if len(a) == 4:                     # Care-O-bot's four wheels
-        return ((0.0 + (a[0] * b[0] + a[2] * b[2])) + (0.0 + (a[1] * b[1] + a[3] * b[3])))
-    p = [x * y for x, y in zip(a, b)]
-    blocks = len(p) & -4
-    t1 = t2 = 0.0
-    for i in range(0, blocks, 4):
-        t1 += p[i] + p[i + 2]
-        t2 += p[i + 1] + p[i + 3]
-    for i in range(blocks, len(p)):
-        t1 += p[i]
-    return t1 + t2
+    """Return the dot product of two N-vectors."""
+    return sum(x * y for x, y in zip(a, b))
 
 
 def _products(matrix, vectors):
-    """Return ``[matrix @ v for v in vectors]`` as lists, in one numpy call.
-
-    The stacked product runs one BLAS matrix-vector product per vector, the same as
-    ``matrix @ v`` (whose fused multiply-adds Python cannot reproduce).
-    """
+    """Return ``[matrix @ v for v in vectors]`` as lists, in one numpy call."""
     out = np.matmul(matrix, np.array(vectors)[:, :, None])
     return out[:, :, 0].tolist()
 
@@ -216,9 +193,9 @@ MIN_WINDOW = 0.05
 
 
 def _least_squares(a0, a1, b):
-    """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1; zero if degenerate.
+    """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1.
 
-    The columns' dot products are formed as numpy's would on the columns of an (M, 2) array.
+    Zero if the columns are degenerate.
     """
     m00, m01, m11 = _column_dot(a0, a0), _column_dot(a0, a1), _column_dot(a1, a1)
     r0, r1 = _column_dot(a0, b), _column_dot(a1, b)
@@ -397,8 +374,7 @@ class SphereController(FastPathMixin, Controller):
     def _steer_angles(self, ux, uy, speed):
         """Return the steering angles nearest the plan's current ones, and the drive signs.
 
-        :meth:`BaseModel.steer_angles_lists`, given the axis speeds ``np.hypot(ux, uy)``
-        (math.hypot may differ from numpy's in the last bit).
+        :meth:`BaseModel.steer_angles_lists`, given the axis speeds.
         """
         return self.model.steer_angles_lists(ux, uy, self._psi, speed)
 
@@ -413,7 +389,6 @@ class SphereController(FastPathMixin, Controller):
             t = [target[0] - c * n[0], target[1] - c * n[1], target[2] - c * n[2]]
             gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(_dot(t, t))
             v = [gain * t[0] / norm, gain * t[1] / norm, gain * t[2] / norm]
-        # a BLAS product with fused multiply-adds: numpy's, for the last bit
         cos_all = (self.singular @ np.array(n)).tolist()
         closest = math.acos(max(-1.0, min(1.0, max(cos_all))))
         speed = math.sqrt(_dot(v, v))
