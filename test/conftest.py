@@ -22,6 +22,15 @@ def ros_domain_id():
         yield domain
 
 
+#: the ROS test modules that run on simulated time only (lockstep rigs, no wall-clock pace
+#: asserted or needed): the others of test/ros/ belong to the wall_clock group
+LOCKSTEP_ONLY = {'test_convert_points.py', 'test_ros_colcon.py', 'test_ros_demo_scene.py',
+                 'test_ros_demo_shortfalls.py', 'test_ros_jazzy_outputs.py',
+                 'test_ros_launch_layout.py', 'test_ros_params.py', 'test_ros_points.py',
+                 'test_ros_runtime_args.py', 'test_ros_runtime_change.py',
+                 'test_ros_safety_inprocess.py', 'test_ros_soak.py'}
+
+
 def pytest_collection_modifyitems(config, items):
     """Put the tests that start ROS processes or follow the wall clock into one xdist group.
 
@@ -29,13 +38,14 @@ def pytest_collection_modifyitems(config, items):
     only compute run on the other; they come first so that their worker starts with them.
     """
     group = pytest.mark.xdist_group('wall_clock')
-    timed = []
+    timed, others = [], []
     for item in items:
-        path = item.path.as_posix()
-        if (item.get_closest_marker('multiprocess') or item.get_closest_marker('wall_clock')
-                or '/test/ros/' in path):
+        ros = item.path.parent.name == 'ros' and item.path.name not in LOCKSTEP_ONLY
+        if ros or item.get_closest_marker('multiprocess') or \
+                item.get_closest_marker('wall_clock'):
             item.add_marker(group)
             timed.append(item)
-    others = [item for item in items if item not in timed]
+        else:
+            others.append(item)
     items[:] = timed + others
 
