@@ -6,6 +6,7 @@ import tempfile
 from hypothesis import HealthCheck, settings
 import pytest
 from ros_domains import held_domain_id
+from worker_groups import LOCKSTEP_ONLY
 
 settings.register_profile('ci', max_examples=60, deadline=None,
                           suppress_health_check=[HealthCheck.too_slow])
@@ -20,15 +21,6 @@ def ros_domain_id():
     """Return a ROS_DOMAIN_ID held by this test alone on the machine (see ros_domains.py)."""
     with held_domain_id() as domain:
         yield domain
-
-
-#: the ROS test modules that run on simulated time only (lockstep rigs, no wall-clock pace
-#: asserted or needed): the others of test/ros/ belong to the wall_clock group
-LOCKSTEP_ONLY = {'test_convert_points.py', 'test_ros_colcon.py', 'test_ros_demo_scene.py',
-                 'test_ros_demo_shortfalls.py', 'test_ros_jazzy_outputs.py',
-                 'test_ros_launch_layout.py', 'test_ros_params.py', 'test_ros_points.py',
-                 'test_ros_runtime_args.py', 'test_ros_runtime_change.py',
-                 'test_ros_safety_inprocess.py', 'test_ros_soak.py'}
 
 
 def pytest_collection_modifyitems(config, items):

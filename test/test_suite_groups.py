@@ -1,9 +1,9 @@
-"""The suite's split over its workers holds what it says (test/conftest.py)."""
+"""The suite's split over its workers holds what it says (test/worker_groups.py)."""
 
 from pathlib import Path
 import re
 
-from conftest import LOCKSTEP_ONLY
+from worker_groups import LOCKSTEP_ONLY
 
 ROS_TESTS = Path(__file__).resolve().parent / 'ros'
 #: what a test that follows the wall clock uses
