@@ -32,6 +32,7 @@ hold the cycle to an array form of the same equations (test/core/test_sphere_fas
 from __future__ import annotations
 
 import math
+import operator
 
 import numpy as np
 
@@ -52,13 +53,17 @@ def _dot2(a, b):
 
 def _column_dot(a, b):
     """Return the dot product of two N-vectors."""
-    return sum(x * y for x, y in zip(a, b))
+    return sum(map(operator.mul, a, b))
 
 
 def _products(matrix, vectors):
-    """Return ``[matrix @ v for v in vectors]`` as lists, in one numpy call."""
-    out = np.matmul(matrix, np.array(vectors)[:, :, None])
-    return out[:, :, 0].tolist()
+    """Return ``[matrix @ v for v in vectors]`` for a matrix given as a list of rows.
+
+    Rows of two or three floats: written out, as for :func:`_dot`.
+    """
+    if len(matrix[0]) == 2:
+        return [[r[0] * v[0] + r[1] * v[1] for r in matrix] for v in vectors]
+    return [[r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in matrix] for v in vectors]
 
 
 def _exp(n, v, dt):
@@ -313,7 +318,7 @@ class SphereController(FastPathMixin, Controller):
             # path starts where the wheels are going
             qb, _, basis_rows, _, _, _ = self._geometry(self._n, False)
             fit = np.linalg.lstsq(np.asarray(qb), np.array(self._w_s), rcond=None)[0]
-            self._n_dot = (basis_rows @ fit).tolist()
+            self._n_dot = (np.asarray(basis_rows) @ fit).tolist()
         self.rho_control.rho = abs(self.rho)
         self.last = WheelCommand(self.psi, self.w_s, np.zeros(model.n),
                                  self.drive_angle, self.w_d, np.zeros(model.n))
@@ -389,7 +394,8 @@ class SphereController(FastPathMixin, Controller):
             t = [target[0] - c * n[0], target[1] - c * n[1], target[2] - c * n[2]]
             gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(_dot(t, t))
             v = [gain * t[0] / norm, gain * t[1] / norm, gain * t[2] / norm]
-        cos_all = (self.singular @ np.array(n)).tolist()
+        n0, n1, n2 = n
+        cos_all = [x * n0 + y * n1 + z * n2 for x, y, z in self._singular_rows]
         closest = math.acos(max(-1.0, min(1.0, max(cos_all))))
         speed = math.sqrt(_dot(v, v))
         cap = g.k_near * closest
@@ -522,29 +528,40 @@ class SphereController(FastPathMixin, Controller):
     def _geometry(self, n, with_gb=True):
         """Return (qb, basis, basis_rows, psi, g, gb) of the ICM n.
 
-        ``qb`` (N, 2 array) steering rates per ICM velocity in the tangent ``basis``
-        (``(e1, e2)``; ``basis_rows`` is it as a (3, 2) array), ``psi`` the steering angles
-        nearest the plan's, ``g`` the drive rates per unit rho, ``gb`` (N, 2 array) their
-        change per unit rho and ICM velocity (None unless ``with_gb``).
+        ``qb`` (N rows of 2) steering rates per ICM velocity in the tangent ``basis``
+        (``(e1, e2)``; ``basis_rows`` is it as 3 rows of 2), ``psi`` the steering angles
+        nearest the plan's, ``g`` the drive rates per unit rho, ``gb`` (N rows of 2) their
+        change per unit rho and ICM velocity (None unless ``with_gb``).  Lists of floats.
         """
         e1, e2 = _basis(n)
-        basis_rows = np.array([e1[0], e2[0], e1[1], e2[1], e1[2], e2[2]]).reshape(3, 2)
+        basis_rows = [[e1[0], e2[0]], [e1[1], e2[1]], [e1[2], e2[2]]]
         ux, uy, q, w = self._wheel_terms(n, with_gb)
-        speed = np.hypot(ux, uy).tolist()
+        if type(q[0]) is not float:
+            # on a steering axis: numpy scalars carry the IEEE inf/nan (see _wheel_terms)
+            with np.errstate(divide='ignore', invalid='ignore'):
+                return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
+        return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
+
+    def _tangent_terms(self, n, e1, e2, basis_rows, ux, uy, q, w):
+        """Return :meth:`_geometry` from the tangent basis and the wheel terms."""
+        speed = [math.sqrt(u * u + v * v) for u, v in zip(ux, uy)]
         psi, sign = self._steer_angles(ux, uy, speed)
         d_max, r, d_w = self._d_max, self._r, self._d_w
         omega = d_w * n[2] / d_max
         g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
-        count = len(g)
-        if not with_gb:
-            return np.array(q).reshape(count, 3) @ basis_rows, (e1, e2), basis_rows, psi, g, None
-        # steer rates per tangent coordinates (Q basis) and the drive-rate change per unit
-        # rho and ICM velocity ((sign W) basis), in one product: row by row the same
-        for i, s in enumerate(sign):
-            q += (s * w[3 * i], s * w[3 * i + 1], s * w[3 * i + 2])
-        both = np.array(q).reshape(2 * count, 3) @ basis_rows
-        qb = both[:count]
-        gb = (both[count:] - d_w / d_max * basis_rows[2]) / r
+        a0, a1, a2 = e1
+        b0, b1, b2 = e2
+        # steer rates per tangent coordinates: Q times the basis, row by row
+        qb = [[q[i] * a0 + q[i + 1] * a1 + q[i + 2] * a2,
+               q[i] * b0 + q[i + 1] * b1 + q[i + 2] * b2] for i in range(0, len(q), 3)]
+        if w is None:
+            return qb, (e1, e2), basis_rows, psi, g, None
+        # the drive-rate change per unit rho and ICM velocity: (sign W) times the basis,
+        # less the wheel offset's share of the rotation
+        c0, c1 = d_w / d_max * a2, d_w / d_max * b2
+        gb = [[(s * (w[j] * a0 + w[j + 1] * a1 + w[j + 2] * a2) - c0) / r,
+               (s * (w[j] * b0 + w[j + 1] * b1 + w[j + 2] * b2) - c1) / r]
+              for s, j in zip(sign, range(0, len(w), 3))]
         return qb, (e1, e2), basis_rows, psi, g, gb
 
     def _trapezoid_rates(self, psi_new):
@@ -575,12 +592,12 @@ class SphereController(FastPathMixin, Controller):
             # would swing the measured direction of motion about)
             y_d = [0.0, 0.0]
         k = 2.0 / dt
-        a = k * qb                                         # steer rates per displacement
+        a = [[k * x, k * y] for x, y in qb]                # steer rates per displacement
         yb_pred = [_dot(e1, y_pred), _dot(e2, y_pred)]
         c = self._blend
         qy, = _products(qb, [yb_pred])
         w_0 = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_pred), qy)]
-        a0, a1 = zip(*a.tolist())
+        a0, a1 = zip(*a)
         z_0 = _least_squares(a0, a1, [x - y for x, y in zip(w_s, w_0)])  # keep the rates
         # the field's velocity at the end
         z_d = [0.5 * dt * (yd - yb) for yd, yb in zip(y_d, yb_pred)]
