@@ -205,13 +205,13 @@ class _Reference:
         turning = min(1.0, math.sqrt(float(y_d @ y_d)) / 0.5)
         room = ctrl.d_max_rate * (1.0 - (1.0 - ctrl.gains.headroom) * turning)
         base_d = rho * g_n + h * w_s_new
-        lam, ok = _ref_largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room), base_d,
-                                    (rho_t - rho) * g_n)
+        room_lo = np.maximum(d_lo, np.minimum(-room, d_hi))
+        room_hi = np.minimum(d_hi, np.maximum(room, d_lo))
+        lam, ok = _ref_largest_step(room_lo, room_hi, base_d, (rho_t - rho) * g_n)
         if ok:
             rho_new = rho + lam * (rho_t - rho)
         else:
-            lam, ok = _ref_largest_step(np.maximum(d_lo, -room), np.minimum(d_hi, room),
-                                        base_d, -rho * g_n, smallest=True)
+            lam, ok = _ref_largest_step(room_lo, room_hi, base_d, -rho * g_n, smallest=True)
             if not ok:
                 lam, _ = _ref_largest_step(d_lo, d_hi, base_d, -rho * g_n)
             rho_new = rho - lam * rho

@@ -271,7 +271,9 @@ class SphereController(FastPathMixin, Controller):
         self._exact = self.points > 1
         self._blend = 1.0 if self._exact else LANDING_BLEND
         self._point_rows = None
-        self._steer_accel_limit, self._drive_accel_limit = c.max_steer_accel, c.max_drive_accel
+        # the path's accelerations are checked at samples against the limits less the
+        # margin: the quintics between the samples peak a little above them
+        self._steer_accel_limit, self._drive_accel_limit = self.s_acc, self.d_acc
         self._s_scale = self._d_scale = 1.0     # the acceleration windows' narrowing
         self._k_xy = [(x / self._d_max, y / self._d_max) for x, y in zip(self._xs, self._ys)]
 
@@ -642,8 +644,10 @@ class SphereController(FastPathMixin, Controller):
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
         turning = min(1.0, math.sqrt(_dot2(y_d, y_d)) / 0.5)
         room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
-        room_lo = [max(x, -room) for x in d_lo]
-        room_hi = [min(x, room) for x in d_hi]
+        # the room is kept as far as one cycle's drive accelerations reach: a drive
+        # beyond it (the room shrinks as the field turns) comes back at the limit
+        room_lo = [max(x, min(-room, y)) for x, y in zip(d_lo, d_hi)]
+        room_hi = [min(y, max(room, x)) for x, y in zip(d_lo, d_hi)]
         lam, ok = _largest_step(room_lo, room_hi, base_d, [(rho_t - rho) * x for x in g_n])
         if ok:
             rho_new = rho + lam * (rho_t - rho)
