@@ -213,8 +213,17 @@ class _Reference:
         else:
             lam, ok = _ref_largest_step(room_lo, room_hi, base_d, -rho * g_n, smallest=True)
             if not ok:
-                lam, _ = _ref_largest_step(d_lo, d_hi, base_d, -rho * g_n)
+                lam, ok = _ref_largest_step(d_lo, d_hi, base_d, -rho * g_n)
             rho_new = rho - lam * rho
+            if not ok:
+                moving = np.abs(g_n) > 1e-12
+                with np.errstate(divide='ignore', invalid='ignore'):
+                    bounds = np.sort(np.stack([(d_lo - h * w_s_new) / g_n,
+                                               (d_hi - h * w_s_new) / g_n])[:, moving], axis=0)
+                x_lo, x_hi = bounds[0].max(initial=-np.inf), bounds[1].min(initial=np.inf)
+                fixed_ok = np.all((d_lo <= h * w_s_new) & (h * w_s_new <= d_hi) | moving)
+                if fixed_ok and x_lo <= x_hi:
+                    rho_new = min(max(rho_new, x_lo), x_hi)
         w_d_new = rho_new * g_n + h * w_s_new
         return n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new
 

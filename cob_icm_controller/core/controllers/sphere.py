@@ -173,6 +173,22 @@ def _least_violation(lo, hi, base, step):
     return float(best)
 
 
+def _nearest_within(value, gains, lo, hi):
+    """Return the x nearest ``value`` with lo <= x gains <= hi (all rows), else ``value``."""
+    x_lo, x_hi = -math.inf, math.inf
+    for g_i, l_i, h_i in zip(gains, lo, hi):
+        if abs(g_i) > 1e-12:
+            a1, a2 = l_i / g_i, h_i / g_i
+            if a2 < a1:
+                a1, a2 = a2, a1
+            x_lo, x_hi = max(x_lo, a1), min(x_hi, a2)
+        elif not l_i <= 0.0 <= h_i:
+            return value
+    if x_lo > x_hi:
+        return value
+    return min(max(value, x_lo), x_hi)
+
+
 def _rate_window(rates, step, limit):
     """Return the bounds (lo, hi) of rates one step of change from ``rates``, within limit.
 
@@ -632,7 +648,9 @@ class SphereController(FastPathMixin, Controller):
             rates = w_s_new + base_d
             if (all(r >= b for r, b in zip(rates, exact_lo))
                     and all(r <= b for r, b in zip(rates, exact_hi))
-                    and (not self._exact or self._steer_path_fits(n_next, n_dot_new))):
+                    and (not self._exact or (self._steer_path_fits(n_next, n_dot_new)
+                                             and self._drive_path_fits(n_next, n_dot_new,
+                                                                       psi_geo)))):
                 break
             lam *= 0.5
         if self._exact:
@@ -648,7 +666,8 @@ class SphereController(FastPathMixin, Controller):
         # beyond it (the room shrinks as the field turns) comes back at the limit
         room_lo = [max(x, min(-room, y)) for x, y in zip(d_lo, d_hi)]
         room_hi = [min(y, max(room, x)) for x, y in zip(d_lo, d_hi)]
-        lam, ok = _largest_step(room_lo, room_hi, base_d, [(rho_t - rho) * x for x in g_n])
+        towards_target = [(rho_t - rho) * x for x in g_n]
+        lam, ok = _largest_step(room_lo, room_hi, base_d, towards_target)
         if ok:
             rho_new = rho + lam * (rho_t - rho)
         else:
@@ -658,8 +677,14 @@ class SphereController(FastPathMixin, Controller):
             towards_zero = [-rho * x for x in g_n]
             lam, ok = _largest_step(room_lo, room_hi, base_d, towards_zero, smallest=True)
             if not ok:
-                lam, _ = _largest_step(d_lo, d_hi, base_d, towards_zero)
+                lam, ok = _largest_step(d_lo, d_hi, base_d, towards_zero)
             rho_new = rho - lam * rho
+            if not ok:
+                # the ICM's motion alone takes a drive beyond its acceleration window:
+                # the rho nearest that within every drive's window, if there is one
+                # (it may be away from zero and from the target)
+                rho_new = _nearest_within(rho_new, g_n, [x - h * y for x, y in zip(d_lo, w_s_new)],
+                                          [x - h * y for x, y in zip(d_hi, w_s_new)])
         w_d_new = [rho_new * x + h * y for x, y in zip(g_n, w_s_new)]
         return n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new
 
@@ -779,6 +804,18 @@ class SphereController(FastPathMixin, Controller):
                 if a > limit or a < -limit:
                     return False
         return True
+
+    def _drive_path_fits(self, n1, m1, psi1) -> bool:
+        """Return whether the drive accelerations along the path to ``n1`` fit, rho held.
+
+        Near a steering axis a wheel's speed and direction change fast along the ICM's
+        path, and its drive's acceleration peaks far above its mean over the cycle:
+        narrowing the drives' windows (which bound the mean) would then only keep the ICM
+        from braking, so the ICM's step is shortened instead, as for the steering.
+        """
+        limit = self._drive_accel_limit
+        samples = self._path_samples(n1, m1, self.rho, psi1, max(self.points - 1, CHECK_STEPS))
+        return all(-limit <= a <= limit for sample in samples for a in sample[4])
 
     def _narrowing(self, samples, column, start, end, limit, planned):
         """Return the window narrowing (<= 1) that keeps a motor group's accelerations.
