@@ -1,14 +1,17 @@
 """Cost of one control cycle of the core, per controller and wheel count.
 
 Run: ./run python benchmarks/core_cycle.py [--controllers a,b] [--wheels 4,8] [--cpu]
+[--sphere-points N]
 Prints the median and p99 (us) of one controller step, measured on a random-target run of
 each controller for N = 4, 8, 16 and 64 wheels (on an ellipse, Care-O-bot 3 modules), and
 the plant's integration of one 50 ms cycle, all in one run.  ``--cpu`` times the thread's
 CPU time instead of the wall clock: on a shared machine a wall-clock p99 is mostly the
-time the process waited for a core.
+time the process waited for a core.  ``--sphere-points`` sets the sphere controller's
+trajectory points per command (its default otherwise).
 """
 
 import argparse
+import dataclasses
 import math
 import time
 
@@ -28,10 +31,11 @@ def layout(n: int) -> BaseConfig:
     return BaseConfig(axes=tuple((0.3 * math.cos(a), 0.24 * math.sin(a)) for a in angles))
 
 
-def measure(name: str, base: BaseConfig, cycles: int = 1500, clock=time.perf_counter):
+def measure(name: str, base: BaseConfig, cycles: int = 1500, clock=time.perf_counter,
+            config: ControllerConfig | None = None):
     """Return per-cycle controller and plant times (us) over a random run."""
     model = BaseModel(base)
-    ctrl = make_controller(name, model, ControllerConfig(), 0.05)
+    ctrl = make_controller(name, model, config or ControllerConfig(), 0.05)
     plant = WheelModulePlant(base, PlantConfig())
     ctrl.reset(plant.state)
     scenario = make_scenario('random', cycles * 0.05, seed=1)
@@ -57,7 +61,13 @@ def main() -> None:
     parser.add_argument('--controllers', default=','.join(sorted(CONTROLLERS)))
     parser.add_argument('--wheels', default='4,8,16,64')
     parser.add_argument('--cpu', action='store_true', help="time the thread's CPU time")
+    parser.add_argument('--sphere-points', type=int, default=None,
+                        help='trajectory points per sphere command')
     args = parser.parse_args()
+    config = ControllerConfig()
+    if args.sphere_points is not None:
+        config = dataclasses.replace(config, sphere=dataclasses.replace(
+            config.sphere, points=args.sphere_points))
     clock = time.thread_time if args.cpu else time.perf_counter
     names = [c for c in args.controllers.split(',') if c]
     wheels = [int(n) for n in args.wheels.split(',') if n]
@@ -66,7 +76,7 @@ def main() -> None:
     reference = None
     for name in names:
         for n in wheels:
-            ctrl, plant = measure(name, layout(n), clock=clock)
+            ctrl, plant = measure(name, layout(n), clock=clock, config=config)
             med = float(np.median(ctrl))
             if name == 'paper' and n == 4:
                 reference = med
