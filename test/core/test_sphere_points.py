@@ -91,8 +91,11 @@ _NEAR_AXIS_2 = dict(
 
 
 def _run_case(case):
-    """Run the case; return the plant, the controller and, sampled at every plant step
-    (10 ms), the slip and, while the base moves, the ICM's distance to the nearest axis."""
+    """Run the case; return the plant, the controller, the slip and the ICM's distance.
+
+    Both are sampled at every plant step (10 ms), the distance to the nearest steering
+    axis only while the base moves.
+    """
     base = BaseConfig()
     model = BaseModel(base)
     n = model.n
