@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
 from pathlib import Path
 import tempfile
@@ -10,9 +11,12 @@ import time
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='cob_icm_test_roslog_'))
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
 
+import rclpy  # noqa: E402
+from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 from cob_icm_controller.core.config import load_params  # noqa: E402
 from cob_icm_controller.ros import convert  # noqa: E402
@@ -138,3 +142,24 @@ def output(proc) -> str:
     """Return what a process started by the ``processes`` fixture has written so far."""
     proc.log.seek(0)
     return proc.log.read()
+
+
+@contextlib.contextmanager
+def domain_tap(domain: int, topics: dict):
+    """Yield (context, executor, tap) on ROS_DOMAIN_ID ``domain`` (wall clock); shut down after.
+
+    The tap subscribes to ``topics`` ({name: type}), for the tests that watch processes.
+    """
+    ctx = Context()
+    rclpy.init(args=[], context=ctx, domain_id=domain,
+               signal_handler_options=SignalHandlerOptions.NO)
+    executor = SingleThreadedExecutor(context=ctx)
+    tap = Tap(ctx, topics, use_sim_time=False)
+    executor.add_node(tap)
+    try:
+        yield ctx, executor, tap
+    finally:
+        executor.shutdown(timeout_sec=0.1)
+        tap.destroy_node()
+        rclpy.try_shutdown(context=ctx)
+

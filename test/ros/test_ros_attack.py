@@ -12,14 +12,10 @@ import time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from ros_testlib import CONFIG, Tap, output, wait_for
+from ros_testlib import CONFIG, domain_tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 ERROR = DiagnosticStatus.ERROR
@@ -30,20 +26,10 @@ FORWARD = ('-p', 'output:=forward')
 @pytest.fixture
 def watch(domain):
     """Yield (executor, tap) watching forward commands, joint states and diagnostics."""
-    ctx = Context()
-    rclpy.init(args=[], context=ctx, domain_id=domain,
-               signal_handler_options=SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor(context=ctx)
-    tap = Tap(ctx, {'drive_controller/commands': Float64MultiArray,
-                    'joint_states': JointState, 'diagnostics': DiagnosticArray,
-                    'fake_base/diagnostics': DiagnosticArray}, use_sim_time=False)
-    executor.add_node(tap)
-    try:
+    topics = {'drive_controller/commands': Float64MultiArray, 'joint_states': JointState,
+              'diagnostics': DiagnosticArray, 'fake_base/diagnostics': DiagnosticArray}
+    with domain_tap(domain, topics) as (_, executor, tap):
         yield executor, tap
-    finally:
-        executor.shutdown(timeout_sec=0.1)
-        tap.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 def statuses(tap, topic: str, name: str):

@@ -20,14 +20,10 @@ import sys
 import time
 
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, Tap, cob3, output, wait_for
+from ros_testlib import CONFIG, cob3, domain_tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
@@ -84,18 +80,8 @@ rclpy.try_shutdown(context=ctx)
 @pytest.fixture
 def local(domain):
     """Yield (executor, tap) of this process on the test's domain (no Twist subscription)."""
-    ctx = Context()
-    rclpy.init(args=[], context=ctx, domain_id=domain,
-               signal_handler_options=SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor(context=ctx)
-    tap = Tap(ctx, {'wheel_commands': JointTrajectory}, use_sim_time=False)
-    executor.add_node(tap)
-    try:
+    with domain_tap(domain, {'wheel_commands': JointTrajectory}) as (_, executor, tap):
         yield executor, tap
-    finally:
-        executor.shutdown(timeout_sec=0.1)
-        tap.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 @pytest.mark.parametrize('executor_kind', ['single', 'events'])

@@ -16,14 +16,10 @@ import time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.executors import SingleThreadedExecutor
-from rclpy.signals import SignalHandlerOptions
 from trajectory_msgs.msg import JointTrajectory
 
 from cob_icm_controller.ros import convert
-from ros_testlib import CONFIG, Tap, output, wait_for
+from ros_testlib import CONFIG, domain_tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
@@ -32,19 +28,9 @@ BIN = Path(sys.executable).parent
 @pytest.fixture
 def local(domain):
     """Yield (context, executor, tap) of this process on the test's domain."""
-    ctx = Context()
-    rclpy.init(args=[], context=ctx, domain_id=domain,
-               signal_handler_options=SignalHandlerOptions.NO)
-    executor = SingleThreadedExecutor(context=ctx)
-    tap = Tap(ctx, {'fake_base/odom': Odometry, 'wheel_commands': JointTrajectory,
-                    'cmd_vel/joy': Twist}, use_sim_time=False)
-    executor.add_node(tap)
-    try:
+    with domain_tap(domain, {'fake_base/odom': Odometry, 'wheel_commands': JointTrajectory,
+                             'cmd_vel/joy': Twist}) as (ctx, executor, tap):
         yield ctx, executor, tap
-    finally:
-        executor.shutdown(timeout_sec=0.1)
-        tap.destroy_node()
-        rclpy.try_shutdown(context=ctx)
 
 
 def stop(proc, executor, timeout: float = 10.0) -> int:
