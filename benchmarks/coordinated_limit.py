@@ -48,15 +48,16 @@ from cob_icm_controller.core.controllers import ControllerConfig
 from cob_icm_controller.core.controllers.common import limit_targets
 from cob_icm_controller.core.controllers.tempo import TempoController
 from cob_icm_controller.core.icm import icm_to_twist, twist_norm
-from cob_icm_controller.core.metrics import bang_bang_time, reference_times
+from cob_icm_controller.core.metrics import reference_times
 from cob_icm_controller.core.scenarios import make_scenario
 
 DT, DELAY, DWELL = 0.05, 0.01, 0.5
-STEPS = 50                      # transcription steps to the settle instant (10 ms at 0.5 s)
+STEPS = 50                      # default steps to the settle instant (10 ms at 0.5 s)
 T_MAX = 3.0                     # s, the longest motion sought
 MARGIN_TOL = 0.99               # of the tolerance, at the knots (the check looks between)
-TAIL, TAIL_STEP = 30, 0.01      # the tolerance variant's hold: 30 steps of 10 ms
+TAIL, TAIL_STEP = 25, 0.01      # the tolerance variant's hold: 25 steps of 10 ms
 SETTLE_TOL = 0.05               # of rho, as the settle metric
+MAX_ITER = 150                  # IPOPT iterations per solve (a converged one takes 25-100)
 FEAS = 1e-6                     # relative excess over a limit the check accepts
 INSIDE = 20                     # check points inside every step
 
@@ -166,6 +167,7 @@ class Transcription:
     """The NLP for K free-length steps, exact target or tolerance with a tail (casadi)."""
 
     def __init__(self, model, k, tolerant):
+        """Build the NLP and its IPOPT solver for ``k`` steps."""
         import casadi as ca
         cfg = model.config
         n = model.n
@@ -227,7 +229,7 @@ class Transcription:
         du = rate[:, 1:] - rate[:, :-1]
         f = t_end + 1e-6 * ca.sumsqr(du)
         opts = {'ipopt.print_level': 0, 'print_time': 0, 'ipopt.sb': 'yes',
-                'ipopt.max_iter': 400, 'ipopt.tol': 1e-8, 'ipopt.constr_viol_tol': 1e-9,
+                'ipopt.max_iter': MAX_ITER, 'ipopt.tol': 1e-8, 'ipopt.constr_viol_tol': 1e-9,
                 'ipopt.acceptable_tol': 1e-6, 'ipopt.acceptable_constr_viol_tol': 1e-8}
         self.solver = ca.nlpsol('coord', 'ipopt', {'x': z, 'f': f, 'g': g, 'p': par}, opts)
         self.cfg = cfg
@@ -251,7 +253,7 @@ class Transcription:
 
     def solve(self, pair, guess, t_max):
         """Return (status, T, X, psi, rate) from an initial guess (T, X, psi, rate)."""
-        m, n, k = self.m, self.n, self.k
+        m, n = self.m, self.n
         z0 = self.pack(*guess)
         inf = np.inf
         lbx = np.full(z0.shape, -inf)
@@ -410,7 +412,6 @@ def guesses(model, pair, k, t_guess):
     rate[0] = rate[-1] = 0.0
     yield 'zero', (t_guess, xs, psi, rate)
     # each motor alone, as the reference moves it; the twist the wheels fit best
-    cfg = model.config
     t_ref = max(pair['reference'] - DELAY, 0.1)
     d_goal = (np.einsum('ij,ij->i', model.axis_velocity(xt),
                         np.stack([np.cos(goal), np.sin(goal)], 1))
@@ -421,7 +422,6 @@ def guesses(model, pair, k, t_guess):
     drive = pair['drive0'] + tau[:, None] * (d_goal - pair['drive0'])
     xs, _ = model.forward(psi, rate, drive)
     xs[0], xs[-1] = x0, xt
-    del cfg
     yield 'motors', (t_ref, xs, psi, rate)
 
 
@@ -441,15 +441,18 @@ def solve_pair(args):
     index, pair = args
     model = BaseModel(BaseConfig())
     t_ub = min(max(pair['tempo_time'], 0.05), T_MAX)
-    k, t_max = STEPS, T_MAX
+    k, t_max = pair['steps'], T_MAX
     result = {'index': index}
     seeds = {}
     for tolerant in (False, True):
         nlp = _transcription(model, k, tolerant)
         best, records = None, []
         todo = list(guesses(model, pair, k, t_ub))
-        if tolerant and 'exact' in seeds:
-            todo.insert(0, ('exact', seeds['exact']))
+        if tolerant:
+            # from the exact solution and the two guesses that win the exact variant
+            todo = [g for g in todo if g[0] in ('tempo', 'line')]
+            if 'exact' in seeds:
+                todo.insert(0, ('exact', seeds['exact']))
         for name, guess in todo:
             guess = _with_tail(guess, TAIL if tolerant else 0)
             status, t, xs, psi, rate = nlp.solve(pair, guess, t_max)
@@ -502,6 +505,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--targets', type=int, default=200)
     parser.add_argument('--jobs', type=int, default=2, help='worker processes')
+    parser.add_argument('--steps', type=int, default=STEPS,
+                        help='transcription steps to the settle instant')
     parser.add_argument('--figure', default=None, help='write the histogram (PNG) here')
     args = parser.parse_args()
     try:
@@ -510,12 +515,15 @@ def main() -> None:
         print('coordinated_limit: needs casadi (with IPOPT); install it with '
               './run python -m pip install casadi', file=sys.stderr)
         sys.exit(2)
-    if args.targets < 2:
-        print('coordinated_limit: --targets must be at least 2', file=sys.stderr)
+    if args.targets < 2 or args.steps < 5 or args.jobs < 1:
+        print('coordinated_limit: --targets must be at least 2, --steps at least 5, '
+              '--jobs at least 1', file=sys.stderr)
         sys.exit(2)
     start = time.monotonic()
     model = BaseModel(BaseConfig())
     pairs = make_pairs(model, args.targets)
+    for p in pairs:
+        p['steps'] = args.steps
     work = list(enumerate(pairs))
     if args.jobs > 1:
         import multiprocessing
