@@ -1,6 +1,7 @@
 """The best coordinated motion: minimum-time slip-free twist trajectories, found offline.
 
-Run: ./run python benchmarks/coordinated_limit.py [--targets K] [--jobs J] [--figure PNG]
+Run: ./run python benchmarks/coordinated_limit.py [--targets K] [--jobs J] [--steps S]
+     [--figure PNG]
 (needs casadi: ./run python -m pip install casadi)
 
 For the same target pairs as benchmarks/tempo_limits.py (the ``random`` scenario's, rho = 1
@@ -11,16 +12,18 @@ and acceleration limits is sought by a direct transcription solved with IPOPT:
 * per knot the twist (v_x, v_y, omega), each steering angle and steering rate; the steering
   acceleration is constant between knots (the angle follows exactly), the drive rate is the
   core's no-slip rate at the knot (rolling speed, wheel offset, steer/drive coupling) and
-  linear between knots; every wheel points along its steering axis's velocity
-  (zero lateral velocity, an equality), the signed rolling speed lets a wheel roll
-  backwards instead of turning by pi; the same holds at the middle of every step;
-* the final time T is free, in 50 steps of T / 50 (10 ms steps at 0.5 s, finer below);
+  linear between knots; at every knot each wheel points along its steering axis's velocity
+  (zero lateral velocity, an equality), the signed rolling speed letting a wheel roll
+  backwards instead of turning by pi;
+* the final time T is free, in ``--steps`` (50) steps of T / 50 (10 ms at T = 0.5 s);
 * to the target exactly (its twist, every steering rate zero) and, separately, into the
-  settle tolerance (5 % of rho) from which the twist never leaves again (a 0.3 s tail that
-  ends at rest of the steering);
-* from several initial guesses (the tempo plan, the straight line in twist space, the path
-  through the zero twist, each motor alone as the reference moves it), the best that passes
-  an independent check kept.
+  settle tolerance (5 % of rho, 99 % of it at the knots) from which the twist never leaves
+  again (a 0.25 s hold that ends with every steering at rest);
+* the exact variant from four initial guesses (the tempo plan, the straight line in twist
+  space, the path through the zero twist, each motor alone as the reference moves it), the
+  tolerance variant from the exact variant's best and the first two; the fastest solution
+  that passes an independent check is kept, and where none does tempo's plan (for the
+  tolerance the exact row's time) stands in, counted as a failure.
 
 The check recomputes, in plain numpy, every limit from the solution and the slip with the
 core's forward model (the least-squares twist of the wheel states and what is left over)
@@ -486,9 +489,9 @@ def figure(path, rows):
     for (name, t), colour in zip(rows, ('0.55', 'tab:blue', 'tab:orange', 'tab:green')):
         t = np.minimum(np.asarray(t, dtype=float), 2.0 - 0.001)
         ax.hist(t, bins=edges, histtype='step', linewidth=1.8, label=name, color=colour)
-    ax.axvline(DWELL, color='k', linestyle=':', linewidth=1.0)
-    ax.text(DWELL + 0.01, ax.get_ylim()[1] * 0.95, 'next target (0.5 s)', va='top',
-            fontsize=8)
+    ax.axvline(DWELL + DT / 2, color='k', linestyle=':', linewidth=1.0)
+    ax.text(DWELL + DT / 2 + 0.01, ax.get_ylim()[1] * 0.95,
+            'left: settled before the next target (<= 0.5 s)', va='top', fontsize=8)
     ax.set_xlabel('settle time from the target\'s start (s, 10 ms delay, 50 ms samples; '
                   '>= 2 s in the last bin)')
     ax.set_ylabel('targets')
@@ -545,10 +548,12 @@ def main() -> None:
             ('coordinated, exact target (best found)', best_exact),
             ('coordinated, into the 5 % tolerance (best found)', best_tol)]
     print(f'{n} pairs, {time.monotonic() - start:.0f} s wall, {args.jobs} jobs')
-    print(f'{"":>66} within {DWELL} s  restricted mean  median')
+    print(f'{"":>66} within {DWELL} s  restricted mean  median   / reference\'s '
+          'restricted mean')
+    ref_mean = summary(reference)[1]
     for name, t in rows:
         a, b, c = summary(t)
-        print(f'{name:>66}  {a:10.3f}  {b:13.3f} s  {c:.3f} s')
+        print(f'{name:>66}  {a:10.3f}  {b:13.3f} s  {c:.3f} s  {b / ref_mean:.2f}')
     for key, label in (('exact', 'exact target'), ('tol', 'into the tolerance')):
         found = [r for r in results if r[key]]
         fails = n - len(found)
@@ -560,8 +565,9 @@ def main() -> None:
         worst = {name: max(r[key][2][name] for r in found) for name in
                  ('steer_rate', 'steer_accel', 'drive_rate', 'drive_accel', 'lateral',
                   'slip_knots', 'slip_inside', 'end')} if found else {}
+        fallback = 'tempo\'s plan' if key == 'exact' else 'the exact row\'s'
         print(f'{label}: no verified solution for {fails} of {n} pairs (their time above: '
-              f'tempo\'s plan); {n_ok} of {len(recs)} solves verified; best from '
+              f'{fallback}); {n_ok} of {len(recs)} solves verified; best from '
               + ', '.join(f'{k}: {v}' for k, v in sorted(winners.items())))
         if worst:
             print('  largest over the kept solutions: limit ratios steer rate '
@@ -571,6 +577,9 @@ def main() -> None:
                   f'the knots {worst["slip_knots"]:.1e} m/s, inside the steps '
                   f'{worst["slip_inside"]:.1e} m/s; end '
                   f'{worst["end"]:.2e}' + (' of the tolerance' if key == 'tol' else ' m/s'))
+            inside = np.array([r[key][2]['slip_inside'] for r in found])
+            print('  slip inside the steps over the kept solutions: median '
+                  f'{np.median(inside):.1e}, p90 {np.percentile(inside, 90):.1e} m/s')
         better = np.sum((exact if key == 'exact' else tol) < tempo - 1e-9)
         print(f'  faster than tempo\'s plan on {better} of {n} pairs')
     below = sum(r['exact'][0] < p['reference_raw'] - 1e-5 for r, p in zip(results, pairs)
