@@ -58,3 +58,17 @@ def test_the_table_rows_count_within_the_dwell():
     assert within == 0.5
     assert restricted == pytest.approx((0.2 + 0.5 + 0.5 + 0.5) / 4)
     assert median == pytest.approx(0.525)
+
+
+def test_the_check_refuses_each_limit_and_the_slip_alone():
+    good = dict(steer_rate=0.8, steer_accel=1.0, drive_rate=1.0, drive_accel=1.0,
+                lateral=1e-9, phase=1e-12, slip_knots=1e-9, slip_inside=1e-3, start=0.0,
+                end=1e-12, end_rate=0.0)
+    assert cl.passes(good, False)
+    for name, bad in (('steer_rate', 1.01), ('steer_accel', 1.01), ('drive_rate', 1.01),
+                      ('drive_accel', 1.01), ('lateral', 1e-4), ('slip_knots', 1e-4),
+                      ('phase', 1e-6), ('end', 1e-3), ('end_rate', 1e-3)):
+        assert not cl.passes({**good, name: bad}, False), name
+    # into the tolerance: the end figure is the largest error over the tolerance
+    assert cl.passes({**good, 'end': 0.99}, True)
+    assert not cl.passes({**good, 'end': 1.01}, True)
