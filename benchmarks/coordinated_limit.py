@@ -428,6 +428,23 @@ def guesses(model, pair, k, t_guess):
     yield 'motors', (t_ref, xs, psi, rate)
 
 
+def path_shape(pair, xs):
+    """Return how far a motion's twists xs (K+1, 3) leave the straight line, how low they go.
+
+    The largest distance from the line between the start and the target twist over its
+    length, and the least rho over the target's (omega taken as a speed, d_max = 1 m).
+    """
+    x0, xt = pair['x0'], pair['xt']
+    chord = xt - x0
+    length2 = float(chord @ chord)
+    if length2 <= 0.0:
+        return 0.0, 1.0
+    s = np.clip(((xs - x0) @ chord) / length2, 0.0, 1.0)
+    off = np.linalg.norm(xs - (x0 + s[:, None] * chord), axis=1).max()
+    return float(off / math.sqrt(length2)), float(
+        np.linalg.norm(xs, axis=1).min() / np.linalg.norm(xt))
+
+
 # ------------------------------------------------------------------------------ running
 _CACHE = {}
 
@@ -466,6 +483,8 @@ def solve_pair(args):
                 best = (t, name, v, (t, xs[:k + 1], psi[:k + 1], rate[:k + 1]))
         key = 'tol' if tolerant else 'exact'
         result[key] = best
+        if best is not None and not tolerant:
+            result['shape'] = path_shape(pair, best[3][1])
         result[key + '_records'] = records
         if best is not None and not tolerant:
             seeds['exact'] = best[3]
@@ -588,6 +607,13 @@ def main() -> None:
                     for r, p in zip(results, pairs) if r['tol'])
     print(f'solutions faster than their lower bound (a bug if any): exact {below}, '
           f'tolerance {below_tol}')
+    shapes = np.array([r['shape'] for r in results if 'shape' in r])
+    if len(shapes):
+        print('kept exact motions: off the straight twist line by median '
+              f'{np.median(shapes[:, 0]):.2f} (p10 {np.percentile(shapes[:, 0], 10):.2f}, '
+              f'p90 {np.percentile(shapes[:, 0], 90):.2f}) of its length; least rho over the '
+              f'target\'s median {np.median(shapes[:, 1]):.2f}, smallest '
+              f'{shapes[:, 1].min():.2f}')
     print('coordinated / reference (exact): median '
           f'{np.median(best_exact / np.maximum(reference, DT)):.2f}')
     if args.figure:
