@@ -74,6 +74,29 @@ def moving(executor, tap, speed: float = 5.0) -> None:
                  what='joint_states reaching this process')
 
 
+def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0) -> float:
+    """Return the largest difference of the commands from ``start`` on from the wheel states.
+
+    The controller held each command against the joint_states it had; this process receives
+    both streams with its own delays, so any of the last five joint_states (50 ms of the
+    base's output) it received before the command may be the one the controller had: the
+    closest of them counts.  Only joint_states from ``first_state`` on are candidates (a
+    restarted base's, not the dead one's).  ``joints`` picks the steering or drive rates.
+    """
+    js_t = np.array(tap.log_ns['joint_states'])
+    states = [np.array(m.velocity)[joints] for m in tap.got['joint_states']]
+    worst = 0.0
+    for t, msg in zip(tap.log_ns['wheel_commands'][start:], tap.got['wheel_commands'][start:]):
+        rates = np.array(msg.points[0].velocities)[joints]
+        last = int(np.searchsorted(js_t, t)) - 1
+        worst = max(worst, min(float(np.max(np.abs(rates - states[i])))
+                               for i in range(max(first_state, last - 4), last + 1)))
+    return worst
+
+
+STEER, DRIVE = slice(0, 4), slice(4, 8)
+
+
 def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch, processes):
     executor, tap = watch
     controller = processes('icm_controller', *PARAMS)
@@ -89,21 +112,11 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 20, timeout=10.0,
              what='20 commands after the resume')
     assert np.max(np.abs(braked)) < 1e-6        # at rest when the controller came back
-    # every command after the resume: within the drive acceleration of the wheel states
-    # this process had last seen (the controller's are at most a transport later)
+    # every command after the resume: within the acceleration limits of the measured
+    # wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    js_t = np.array(tap.log_ns['joint_states'])
-    worst = worst_steer = 0.0
-    for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
-        # the controller held the command against the joint_states it had: any of the last
-        # five this process received before the command (both streams arrive here late)
-        k = int(np.searchsorted(js_t, t)) - 1
-        rates = np.array(msg.points[0].velocities)
-        candidates = [np.array(tap.got['joint_states'][i].velocity)
-                      for i in range(max(0, k - 4), k + 1)]
-        worst = max(worst, min(float(np.max(np.abs(rates[4:] - m[4:]))) for m in candidates))
-        worst_steer = max(worst_steer, min(float(np.max(np.abs(rates[:4] - m[:4])))
-                                           for m in candidates))
+    worst = steps_from_measured(tap, n, DRIVE)
+    worst_steer = steps_from_measured(tap, n, STEER)
     assert worst_steer <= BASE.max_steer_accel * (0.05 + DEFAULT_LAG) + 2.5
     first = drive_rates(tap.got['wheel_commands'][n])
     print(f'first command after the resume {np.max(np.abs(first)):.3f} rad/s; largest step '
@@ -246,19 +259,7 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     spin_for(executor, 0.5)
     # throughout: every command within the drive acceleration of the measured wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    js_t = np.array(tap.log_ns['joint_states'])
-    measured = [np.array(m.velocity[4:]) for m in tap.got['joint_states']]
-
-    def step_from_measured(t_ns: int, msg) -> float:
-        # the controller held the command against the joint_states it had; this process
-        # receives both streams with its own delays, so any of the last five (50 ms of
-        # fake_base's output) before the command arrived here may be the one it had
-        last = int(np.searchsorted(js_t, t_ns)) - 1
-        return min(float(np.max(np.abs(drive_rates(msg) - measured[i])))
-                   for i in range(max(0, last - 4), last + 1))
-
-    worst = max(step_from_measured(t, msg) for t, msg in
-                zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]))
+    worst = steps_from_measured(tap, n, DRIVE)
     print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
           f'step from the measured drive rates {worst:.3f} rad/s')
     assert worst <= reach
@@ -309,12 +310,7 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     n = next(i for i, t in enumerate(tap.log_ns['wheel_commands']) if t > t_back)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
              what='40 commands to the new base')
-    js_t = np.array(tap.log_ns['joint_states'])
-    worst = 0.0
-    for t, msg in zip(tap.log_ns['wheel_commands'][n:], tap.got['wheel_commands'][n:]):
-        k = np.searchsorted(js_t, t) - 1
-        worst = max(worst, float(np.max(np.abs(
-            drive_rates(msg) - np.array(tap.got['joint_states'][k].velocity[4:])))))
+    worst = steps_from_measured(tap, n, DRIVE, first_state=n_js)
     print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s')
     assert worst <= BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     assert 'Traceback' not in output(controller)
