@@ -178,8 +178,12 @@ def test_cross_process_run_checks_clean(tmp_path: Path, ros_domain_id: int,
         resumed_at = probe.commands
         assert probe.wait(lambda: probe.commands >= resumed_at + 10 and probe.moving(), 10.0)
         controller.send_signal(signal.SIGSTOP)           # no commands: the watchdog brakes
+        stopped = time.monotonic()
         try:
-            assert probe.wait(lambda: not probe.moving(), 10.0), _log(base)
+            # at rest, and stopped for longer than the stall that makes the controller
+            # restart from the measured state (the base may be at rest already)
+            assert probe.wait(lambda: not probe.moving() and time.monotonic() - stopped > 0.5,
+                              10.0), _log(base)
         finally:
             controller.send_signal(signal.SIGCONT)
         restarted_at = probe.commands
