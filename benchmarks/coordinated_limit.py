@@ -44,15 +44,12 @@ import sys
 import time
 
 import numpy as np
+from tempo_limits import steady_pairs
 
 from cob_icm_controller.core.angles import TWO_PI
 from cob_icm_controller.core.base import BaseConfig, BaseModel
-from cob_icm_controller.core.controllers import ControllerConfig
-from cob_icm_controller.core.controllers.common import limit_targets
-from cob_icm_controller.core.controllers.tempo import TempoController
 from cob_icm_controller.core.icm import icm_to_twist, twist_norm
 from cob_icm_controller.core.metrics import reference_times
-from cob_icm_controller.core.scenarios import make_scenario
 
 DT, DELAY, DWELL = 0.05, 0.01, 0.5
 STEPS = 50                      # default steps to the settle instant (10 ms at 0.5 s)
@@ -73,17 +70,9 @@ def make_pairs(model, n_targets):
     (s, without delay), the reference time (s, with delay and rounding) and tempo's plan
     sampled as a function of time (for an initial guess).
     """
-    targets = limit_targets(model, make_scenario('random', n_targets * 0.5).targets)
-    ctrl = TempoController(model, ControllerConfig(), DT)
     d = model.d_max
     pairs = []
-    for prev, tgt in zip(targets[:-1], targets[1:]):
-        ctrl.step(prev)
-        ctrl._time = 1e3                   # long after: the previous target held, steady
-        ctrl.step(prev)
-        x, _, angle, rate, _, drive, _ = ctrl._sample(ctrl._time)
-        ctrl.step(tgt)
-        duration = ctrl._segments[-1][3] if ctrl._segments else 0.0
+    for ctrl, tgt, x, angle, rate, drive, duration in steady_pairs(model, n_targets):
         ref = float(reference_times(
             model, tgt[None, :], np.array([angle]), np.array([rate]), np.array([drive]),
             delay=DELAY, sample_period=DT)[0])

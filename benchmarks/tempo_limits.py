@@ -25,15 +25,15 @@ from cob_icm_controller.core.scenarios import make_scenario
 DT, DELAY, DWELL = 0.05, 0.01, 0.5
 
 
-def main() -> None:
-    """Print the comparison."""
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument('--targets', type=int, default=500)
-    args = parser.parse_args()
-    model = BaseModel(BaseConfig())
-    targets = limit_targets(model, make_scenario('random', args.targets * 0.5).targets)
+def steady_pairs(model, n_targets: int):
+    """Yield, per pair of consecutive `random` targets, tempo's plan to the second one.
+
+    From the steady motion at the first (its target long held): ``(ctrl, target, x, angle,
+    rate, drive, duration)``, the controller just after planning, the twist and wheel state
+    it starts from and the plan's length (s).  The same pairs for every benchmark of them.
+    """
+    targets = limit_targets(model, make_scenario('random', n_targets * 0.5).targets)
     ctrl = TempoController(model, ControllerConfig(), DT)
-    planned, reference, kinds = [], [], []
     for prev, tgt in zip(targets[:-1], targets[1:]):
         ctrl.step(prev)
         ctrl._time = 1e3                   # long after: the previous target held, steady
@@ -41,6 +41,17 @@ def main() -> None:
         x, _, angle, rate, _, drive, _ = ctrl._sample(ctrl._time)
         ctrl.step(tgt)
         duration = ctrl._segments[-1][3] if ctrl._segments else 0.0
+        yield ctrl, tgt, x, angle, rate, drive, duration
+
+
+def main() -> None:
+    """Print the comparison."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument('--targets', type=int, default=500)
+    args = parser.parse_args()
+    model = BaseModel(BaseConfig())
+    planned, reference, kinds = [], [], []
+    for ctrl, tgt, _, angle, rate, drive, duration in steady_pairs(model, args.targets):
         kinds.append(''.join(seg[0][0] for seg in ctrl._segments))
         planned.append(math.ceil((duration + DELAY) / DT - 1e-9) * DT)
         reference.append(float(reference_times(
