@@ -58,13 +58,8 @@ def test_realtime_demo_checks_clean(realtime_bag: Path) -> None:
 def test_realtime_demo_with_a_changed_command_mismatches(realtime_bag: Path,
                                                          tmp_path: Path) -> None:
     """One recorded wheel_commands value changed: MISMATCH naming its cycle and joint."""
-    changed = tmp_path / 'changed'
-    cycle = _change_command(realtime_bag, changed, 25, 'positions', 1, 1e-4)
-    bad = check_run(changed)
-    assert not bad.ok
-    assert abs(bad.differences['steer positions'] - 1e-4) < 1e-9
-    assert bad.first_difference.startswith(f'cycle {cycle} at ')
-    assert 'steer position of bl_caster_rotation_joint' in bad.first_difference
+    _assert_names_the_change(realtime_bag, tmp_path / 'changed', 25, 'positions', 1, 1e-4,
+                             'steer position', 'bl_caster_rotation_joint')
 
 
 def test_cycle_inputs_without_the_guard_entries_compare_the_core(realtime_bag: Path,
@@ -99,6 +94,19 @@ def test_the_check_reads_the_names_the_controller_records() -> None:
     from cob_icm_controller.bag import check
     from cob_icm_controller.ros import cycle_log
     assert check._EXTRA_GUARDED == cycle_log.EXTRA_NAMES
+
+
+def _assert_names_the_change(bag: Path, out: Path, number: int, field: str, joint: int,
+                             delta: float, what: str, joint_name: str) -> None:
+    """Change one recorded command value; the check must name that cycle, motor and joint."""
+    cycle = _change_command(bag, out, number, field, joint, delta)
+    bad = check_run(out)
+    assert not bad.ok
+    key = f'{what.split()[0]} {field}'
+    assert abs(bad.differences[key] - delta) < 1e-9
+    assert bad.first_difference.startswith(f'cycle {cycle} at ')
+    assert f'{what} of {joint_name}' in bad.first_difference
+    assert f'first difference: {bad.first_difference}' in bad.lines()
 
 
 def _change_command(bag: Path, out: Path, number: int, field: str, joint: int,
@@ -223,14 +231,8 @@ def test_cross_process_run_checks_clean(tmp_path: Path, ros_domain_id: int,
                                          rows[started_at:])
 
     # one recorded command changed: the check names its cycle and joint
-    changed = tmp_path / 'changed'
-    cycle = _change_command(bag, changed, 30, 'velocities', 5, 1e-3)
-    bad = check_run(changed)
-    assert not bad.ok
-    assert abs(bad.differences['drive velocities'] - 1e-3) < 1e-9
-    assert bad.first_difference.startswith(f'cycle {cycle} at ')
-    assert 'drive velocity of bl_caster_r_wheel_joint' in bad.first_difference
-    assert f'first difference: {bad.first_difference}' in bad.lines()
+    _assert_names_the_change(bag, tmp_path / 'changed', 30, 'velocities', 5, 1e-3,
+                             'drive velocity', 'bl_caster_r_wheel_joint')
 
 
 class _Probe:
