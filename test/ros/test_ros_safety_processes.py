@@ -304,9 +304,13 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     spin_for(executor, 0.5)                      # the dead base's last joint_states
     n_js = len(tap.got['joint_states'])
     processes('fake_base', *PARAMS)              # a new base, at rest, wheels at zero
-    wait_for(executor, lambda: len(tap.got['joint_states']) > n_js + 5, timeout=30.0,
+    wait_for(executor, lambda: len(tap.got['joint_states']) > n_js, timeout=30.0,
              what='the new base publishing')
     t_back = tap.log_ns['joint_states'][n_js]
+    # the base publishes at 100 Hz, the controller at 20: its first command after the new
+    # base's first state can reach this process some joint_states later
+    wait_for(executor, lambda: tap.log_ns['wheel_commands'][-1] > t_back, timeout=10.0,
+             what='a command after the new base\'s first state')
     n = next(i for i, t in enumerate(tap.log_ns['wheel_commands']) if t > t_back)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
              what='40 commands to the new base')
