@@ -74,24 +74,47 @@ def moving(executor, tap, speed: float = 5.0) -> None:
                  what='joint_states reaching this process')
 
 
-def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0) -> float:
+def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0,
+                        by_stamp: bool = True) -> float:
     """Return the largest difference of the commands from ``start`` on from the wheel states.
 
-    The controller held each command against the joint_states it had; this process receives
-    both streams with its own delays, so any of the last five joint_states (50 ms of the
-    base's output) it received before the command may be the one the controller had: the
-    closest of them counts.  Only joint_states from ``first_state`` on are candidates (a
-    restarted base's, not the dead one's).  ``joints`` picks the steering or drive rates.
+    The controller held each command against the joint_states it had received when its
+    cycle ran.  ``by_stamp``: the base stamps each joint_states when it publishes it and
+    the controller stamps each command with its cycle's time, both on the system clock;
+    the candidates for a command stamped t are the states stamped within the 100 ms before
+    t (two controller periods: a state late to the controller, or a late cycle, still falls
+    inside).  This process's receive times would mislead there: the two streams reach it
+    with different delays, joint_states by up to seconds under load.  Without
+    ``by_stamp`` (the stamps are not comparable: a foreign /clock) the candidates are the
+    last five joint_states (50 ms of the base's output) this process received before the
+    command.  The closest candidate counts.  Only joint_states from ``first_state`` on
+    are candidates (a restarted base's, not the dead one's); ``joints`` picks the steering
+    or drive rates.
     """
-    js_t = np.array(tap.log_ns['joint_states'])
-    states = [np.array(m.velocity)[joints] for m in tap.got['joint_states']]
+    got = tap.got['joint_states'][first_state:]
+    if by_stamp:
+        js_t = np.array([convert.stamp_ns(m.header.stamp) for m in got])
+        cmd_t = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands']]
+    else:
+        js_t = np.array(tap.log_ns['joint_states'][first_state:])
+        cmd_t = tap.log_ns['wheel_commands']
+    order = np.argsort(js_t, kind='stable')
+    js_t = js_t[order]
+    states = [np.array(got[i].velocity)[joints] for i in order]
     worst = 0.0
-    for t, msg in zip(tap.log_ns['wheel_commands'][start:], tap.got['wheel_commands'][start:]):
+    for t, msg in zip(cmd_t[start:], tap.got['wheel_commands'][start:]):
         rates = np.array(msg.points[0].velocities)[joints]
-        last = int(np.searchsorted(js_t, t)) - 1
-        worst = max(worst, min(float(np.max(np.abs(rates - states[i])))
-                               for i in range(max(first_state, last - 4), last + 1)))
+        hi = int(np.searchsorted(js_t, t, 'right'))
+        lo = int(np.searchsorted(js_t, t - 100_000_000)) if by_stamp else max(0, hi - 5)
+        if hi == lo:
+            raise AssertionError(f'no joint_states before the command at {t * 1e-9:.3f} s')
+        worst = max(worst, min(float(np.max(np.abs(rates - states[i]))) for i in range(lo, hi)))
     return worst
+
+
+def first_stamped_after(msgs, t_ns: int) -> int:
+    """Return the index of the first message in ``msgs`` stamped after ``t_ns``."""
+    return next(i for i, m in enumerate(msgs) if convert.stamp_ns(m.header.stamp) > t_ns)
 
 
 STEER, DRIVE = slice(0, 4), slice(4, 8)
@@ -106,12 +129,17 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     spin_for(executor, 0.5)
     os.kill(controller.pid, signal.SIGSTOP)
     spin_for(executor, 1.5)                      # the base's watchdog brakes the wheels
-    n = len(tap.got['wheel_commands'])
-    braked = np.array(tap.got['joint_states'][-1].velocity[4:])
+    # at rest before the controller comes back (this process may receive the base's
+    # joint_states late under load: wait for the braked ones)
+    wait_for(executor, lambda: np.max(np.abs(tap.got['joint_states'][-1].velocity[4:])) < 1e-6,
+             timeout=10.0, what='the braked wheels')
+    resumed_ns = time.time_ns()
     os.kill(controller.pid, signal.SIGCONT)
+    wait_for(executor, lambda: convert.stamp_ns(tap.got['wheel_commands'][-1].header.stamp)
+             > resumed_ns, timeout=10.0, what='a command after the resume')
+    n = first_stamped_after(tap.got['wheel_commands'], resumed_ns)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 20, timeout=10.0,
              what='20 commands after the resume')
-    assert np.max(np.abs(braked)) < 1e-6        # at rest when the controller came back
     # every command after the resume: within the acceleration limits of the measured
     # wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
@@ -259,7 +287,7 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     spin_for(executor, 0.5)
     # throughout: every command within the drive acceleration of the measured wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    worst = steps_from_measured(tap, n, DRIVE)
+    worst = steps_from_measured(tap, n, DRIVE, by_stamp=False)
     print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
           f'step from the measured drive rates {worst:.3f} rad/s')
     assert worst <= reach
@@ -301,17 +329,15 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     moving(executor, tap)
     fake.kill()                                  # no rest, no goodbye
     fake.wait(timeout=10.0)
-    spin_for(executor, 0.5)                      # the dead base's last joint_states
-    n_js = len(tap.got['joint_states'])
+    killed_ns = time.time_ns()
     processes('fake_base', *PARAMS)              # a new base, at rest, wheels at zero
-    wait_for(executor, lambda: len(tap.got['joint_states']) > n_js, timeout=30.0,
-             what='the new base publishing')
-    t_back = tap.log_ns['joint_states'][n_js]
-    # the base publishes at 100 Hz, the controller at 20: its first command after the new
-    # base's first state can reach this process some joint_states later
-    wait_for(executor, lambda: tap.log_ns['wheel_commands'][-1] > t_back, timeout=10.0,
-             what='a command after the new base\'s first state')
-    n = next(i for i, t in enumerate(tap.log_ns['wheel_commands']) if t > t_back)
+    wait_for(executor, lambda: convert.stamp_ns(tap.got['joint_states'][-1].header.stamp)
+             > killed_ns, timeout=30.0, what='the new base publishing')
+    n_js = first_stamped_after(tap.got['joint_states'], killed_ns)
+    t_back = convert.stamp_ns(tap.got['joint_states'][n_js].header.stamp)
+    wait_for(executor, lambda: convert.stamp_ns(tap.got['wheel_commands'][-1].header.stamp)
+             > t_back, timeout=10.0, what='a command after the new base\'s first state')
+    n = first_stamped_after(tap.got['wheel_commands'], t_back)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
              what='40 commands to the new base')
     worst = steps_from_measured(tap, n, DRIVE, first_state=n_js)
