@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from pathlib import Path
 
@@ -20,6 +22,22 @@ def sim_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, object]:
     """Return a bag of a 4 s fig8 sim run (80 cycles from t = 5 s) and the sim result."""
     path = tmp_path_factory.mktemp('sim') / 'run'
     return path, write_sim_run(path, duration=4.0)
+
+
+def _plot(path: Path, out: Path, *extra: str) -> list[str]:
+    """Run ``cob-icm plot`` in this process; return the paths it printed."""
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        assert main(['plot', str(path), '-o', str(out), *extra]) == 0
+    return buf.getvalue().split()
+
+
+@pytest.fixture(scope='module')
+def plotted(sim_bag, tmp_path_factory) -> tuple[list[str], dict]:
+    """Return what ``cob-icm plot`` printed for the sim bag, and the bag's files before it."""
+    path, _ = sim_bag
+    before = {p: p.read_bytes() for p in path.iterdir()}
+    return _plot(path, tmp_path_factory.mktemp('figs')), before
 
 
 def test_info_prints_what_ros2_bag_info_prints(sim_bag, capsys):
@@ -71,13 +89,10 @@ def test_info_text_of_a_multi_file_compressed_recovered_bag():
     assert any(line.startswith('Warning:') and 'no summary' in line for line in lines)
 
 
-def test_plot_writes_the_papers_figures(sim_bag, tmp_path, capsys):
+def test_plot_writes_the_papers_figures(sim_bag, plotted):
     """The figures of a recorded run, from icm_state, icm_target, wheel_commands, joint_states."""
     path, _ = sim_bag
-    out = tmp_path / 'figs'
-    before = {p: p.read_bytes() for p in path.iterdir()}
-    assert main(['plot', str(path), '-o', str(out)]) == 0
-    printed = capsys.readouterr().out.split()
+    printed, before = plotted
     names = sorted(Path(p).name for p in printed)
     # a 4 s run: the field (Fig. 7) and the Fig. 8 set, no Fig. 9
     assert names == sorted(['fig7a_potential_cartesian.png', 'fig7b_potential_plane.png',
@@ -89,14 +104,12 @@ def test_plot_writes_the_papers_figures(sim_bag, tmp_path, capsys):
     assert {p: p.read_bytes() for p in path.iterdir()} == before      # the bag is untouched
 
 
-def test_plot_measured_adds_the_measured_icm_to_8a_and_8b(sim_bag, tmp_path, capsys):
+def test_plot_measured_adds_the_measured_icm_to_8a_and_8b(sim_bag, plotted, tmp_path):
     """--measured draws the joint_states ICM into 8a and 8b; the other figures are unchanged."""
     path, _ = sim_bag
-    figures = {}
-    for name, extra in (('plain', []), ('again', []), ('measured', ['--measured'])):
-        assert main(['plot', str(path), '-o', str(tmp_path / name), *extra]) == 0
-        figures[name] = {Path(p).name: Path(p).read_bytes()
-                         for p in capsys.readouterr().out.split()}
+    figures = {name: {Path(p).name: Path(p).read_bytes() for p in printed} for name, printed in
+               (('plain', plotted[0]), ('again', _plot(path, tmp_path / 'again')),
+                ('measured', _plot(path, tmp_path / 'measured', '--measured')))}
     assert figures['plain'] == figures['again']          # the same run draws the same bytes
     plain, measured = figures['plain'], figures['measured']
     assert sorted(measured) == sorted(plain)

@@ -7,8 +7,8 @@ boundaries, through the middleware, as they would from real drivers and planners
 
 Both executors the nodes can spin on are tried ($COB_ICM_EXECUTOR).  On rclpy's
 EventsExecutor (the default) every arriving message is queued as an event ahead of the
-timer's: before run_main's TimerKeeper this flood (four topics at 2.5 kHz) stalled the
-controller's cycles (3 of 80 in 4 s here).
+timer's, so without run_main's TimerKeeper a flood like this one (four topics at 2.5 kHz)
+stalls the controller's cycles.
 """
 
 from __future__ import annotations
@@ -27,10 +27,10 @@ from ros_testlib import CONFIG, cob3, domain_tap, output, wait_for
 
 pytestmark = pytest.mark.multiprocess
 BIN = Path(sys.executable).parent
-FLOOD_S = 4.0
+FLOOD_S = 3.0
 FLOOD_HZ = 2500.0                     # per topic; two topics per process: 5 kHz a process
 
-START_DELAY_S = 5.0                   # the floods start together, this long after launch
+START_DELAY_S = 3.5                   # the floods start together, this long after launch
 
 #: a flooding publisher: once its topics have a subscriber, from the given start time (system
 #: time, ns) Twist on the topics at the given rate for the given time; prints

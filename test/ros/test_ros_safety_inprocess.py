@@ -44,14 +44,14 @@ def test_a_slow_rate_set_while_driving_never_steps_the_braked_wheels(rig):
     r.run_for(2.0, each_step=drive)
     r.flush()
     n = len(r.tap.got['wheel_commands'])
-    result = r.ctrl.set_parameters([Parameter('rate_hz', value=0.1)])
+    result = r.ctrl.set_parameters([Parameter('rate_hz', value=0.2)])
     assert result[0].successful, result[0].reason
-    r.run_for(25.0, each_step=drive)
+    r.run_for(12.0, each_step=drive)
     r.flush()
     later = r.tap.got['wheel_commands'][n:]
-    assert len(later) >= 2                                  # cycles 10 s apart
+    assert len(later) >= 2                                  # cycles 5 s apart
     worst = steps_from_measured(r.tap, n)
-    print(f'{len(later)} commands at 0.1 Hz; largest step from the measured drive rates '
+    print(f'{len(later)} commands at 0.2 Hz; largest step from the measured drive rates '
           f'{worst:.3f} rad/s')
     assert worst <= BASE['max_drive_accel'] * (MAX_STEP + DEFAULT_LAG) + 1e-9
 

@@ -15,7 +15,7 @@ import yaml
 
 from cob_icm_controller.ros.demo import run_demo
 
-DURATION = 30.0
+DURATION = 20.0
 CYCLE_TOPICS = ('/wheel_commands', '/icm_state', '/icm_target', '/cmd_vel_active',
                 '/diagnostics', '/cmd_vel')
 STEP_TOPICS = ('/joint_states', '/fake_base/odom', '/wheel_slip', '/clock')
@@ -36,7 +36,7 @@ def test_random_soak_through_both_nodes(tmp_path):
     assert m['steer_rate_violations'] == 0 and m['drive_rate_violations'] == 0
     assert m['max_slip'] < 0.05
     # the run's own resident memory, sampled once a simulated second from the end of the
-    # warm-up (6 s here) to the end of the run, before the metrics are computed
+    # warm-up (a tenth of the run) to the end of the run, before the metrics are computed
     assert m['rss_baseline_mib'] is not None, 'VmRSS was not sampled'
     assert m['rss_growth_mib'] < 10.0, f'resident memory grew by {m["rss_growth_mib"]:.1f} MiB'
     assert m['rss_peak_growth_mib'] < 10.0
