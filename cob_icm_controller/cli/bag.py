@@ -19,6 +19,7 @@ import threading
 import time
 from typing import Any, Callable
 
+from ..ros import stop_signals
 from .common import CliError, non_negative, positive, print_json
 
 __all__ = ['cmd_info', 'cmd_plot', 'cmd_record', 'cmd_replay', 'format_info', 'register']
@@ -62,19 +63,20 @@ def _remap(text: str) -> tuple[str, str]:
 
 # ------------------------------------------------------------------------------ ROS glue
 class _StopSignals:
-    """SIGINT and SIGTERM ask the command to stop at its loop's next turn; a second one forces.
+    """The stop signals ask the command to stop at its loop's next turn; a second one forces.
 
-    The first signal only sets :attr:`requested`: a KeyboardInterrupt raised inside an
-    executor could lose a message already taken from the middleware.  SIGINT is handled
-    explicitly, as a process started in the background by a shell inherits it ignored and
-    ``kill -INT`` must still finish the bag.  Only the main thread may set handlers; an
-    embedding caller on another thread keeps its own.
+    The stop signals are SIGINT, SIGTERM and SIGHUP (a closed terminal; not when ignored,
+    as under nohup).  The first signal only sets :attr:`requested`: a KeyboardInterrupt
+    raised inside an executor could lose a message already taken from the middleware.
+    SIGINT is handled explicitly, as a process started in the background by a shell
+    inherits it ignored and ``kill -INT`` must still finish the bag.  Only the main thread
+    may set handlers; an embedding caller on another thread keeps its own.
     """
 
     def __init__(self) -> None:
         """Start with no stop requested."""
         self.requested = False
-        self._previous: tuple[Any, Any] | None = None
+        self._previous: dict[int, Any] = {}
 
     def _handler(self, signum: int, frame: Any) -> None:
         if self.requested:
@@ -84,16 +86,14 @@ class _StopSignals:
     def __enter__(self) -> '_StopSignals':
         """Install the handlers."""
         if threading.current_thread() is threading.main_thread():
-            self._previous = (signal.signal(signal.SIGINT, self._handler),
-                              signal.signal(signal.SIGTERM, self._handler))
+            self._previous = {sig: signal.signal(sig, self._handler) for sig in stop_signals()}
         return self
 
     def __exit__(self, *exc_info: object) -> None:
         """Put back the previous handlers."""
-        if self._previous is not None:
-            signal.signal(signal.SIGINT, self._previous[0])
-            signal.signal(signal.SIGTERM, self._previous[1])
-            self._previous = None
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
 
 
 def _add_ros_args(parser, examples: str, node: str) -> None:
@@ -131,7 +131,7 @@ def _shutdown(context: Any, executor: Any) -> None:
 # -------------------------------------------------------------------------------- record
 @_user_errors
 def cmd_record(args: Any) -> int:
-    """Record live topics into a new bag until Ctrl-C, SIGTERM or --duration."""
+    """Record live topics into a new bag until Ctrl-C, SIGTERM, SIGHUP or --duration."""
     from ..bag.recorder import Recorder
     if not args.topics and not args.all:
         raise _cli_error('name the topics to record, or give --all')
@@ -396,7 +396,7 @@ def register(subparsers: Any) -> None:
     """Add record, replay, plot and info to ``cob-icm``'s subparsers."""
     p = subparsers.add_parser('record', help='record live topics into a rosbag2 bag',
                               description='Record live topics into a new rosbag2 (MCAP) bag '
-                              'directory until Ctrl-C, SIGTERM or --duration.')
+                              'directory until Ctrl-C, SIGTERM, SIGHUP or --duration.')
     p.add_argument('topics', nargs='*', metavar='TOPIC', help='topics to record')
     p.add_argument('-o', '--output', required=True, metavar='BAG',
                    help='bag directory to create (must not exist)')

@@ -11,11 +11,25 @@ import os as _os
 import signal as _signal
 import sys as _sys
 
-#: the executables: when one of them runs, Ctrl-C and SIGTERM are noted from the first
-#: import on (rclpy and the messages take a moment to import; Python's default SIGINT
-#: handler would end the process there with a KeyboardInterrupt traceback)
+#: the executables: when one of them runs, the stop signals are noted from the first import
+#: on (rclpy and the messages take a moment to import; Python's default SIGINT handler
+#: would end the process there with a KeyboardInterrupt traceback, SIGTERM's and SIGHUP's
+#: without the node's shutdown)
 EXECUTABLES = ('icm_controller', 'fake_base', 'teleop_keyboard', 'teleop_joy',
                'scenario_player', 'foxglove_view')
+
+
+def stop_signals() -> tuple[int, ...]:
+    """Return the signals that ask a process of the package to stop, as Ctrl-C does.
+
+    SIGINT (Ctrl-C), SIGTERM (kill, a service manager, a launch system) and SIGHUP (the
+    terminal or ssh session it runs in closed); SIGHUP only when it is not ignored, so
+    that a process started under ``nohup`` outlives its terminal as asked.
+    """
+    signals = [_signal.SIGINT, _signal.SIGTERM]
+    if _signal.getsignal(_signal.SIGHUP) is not _signal.SIG_IGN:
+        signals.append(_signal.SIGHUP)
+    return tuple(signals)
 
 
 class EarlyStop:
@@ -31,7 +45,7 @@ class EarlyStop:
 EARLY_STOP = EarlyStop()
 if _os.path.basename(_sys.argv[0] if _sys.argv else '') in EXECUTABLES:
     try:
-        for _sig in (_signal.SIGINT, _signal.SIGTERM):
+        for _sig in stop_signals():
             _signal.signal(_sig, EARLY_STOP)
     except ValueError:          # not the main thread: the caller handles signals
         pass

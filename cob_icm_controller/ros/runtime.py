@@ -24,7 +24,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.signals import SignalHandlerOptions
 
 from ..errors import CobIcmError
-from . import EarlyStop
+from . import EarlyStop, stop_signals
 
 #: reliable, volatile, keep last 10: the package's QoS on every topic (docs/interface.md)
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
@@ -374,7 +374,7 @@ def parameter_list(overrides: dict | None, context: Context | None = None
 
 
 class _Stop:
-    """Ctrl-C and SIGTERM as a flag the spin loop checks.
+    """The stop signals (Ctrl-C, SIGTERM, SIGHUP) as a flag the spin loop checks.
 
     Raising KeyboardInterrupt from the handler (Python's default for SIGINT) can land
     inside rclpy's C++ message take, where pybind11 turns it into a RuntimeError and the
@@ -398,7 +398,7 @@ def run_main(prog: str, args: Sequence[str] | None,
              make_nodes: Callable[[Context], Iterable[Node]],
              *, done: Callable[[], bool] | None = None,
              poll: Callable[[], None] | None = None) -> int:
-    """Run nodes on one executor until Ctrl-C, SIGTERM or ``done()``.
+    """Run nodes on one executor until a stop signal (Ctrl-C, SIGTERM, SIGHUP) or ``done()``.
 
     The executor is rclpy's EventsExecutor unless $COB_ICM_EXECUTOR says ``single``
     (SingleThreadedExecutor); see :func:`make_executor`.  Either is spun one event at a
@@ -443,7 +443,7 @@ def run_main(prog: str, args: Sequence[str] | None,
     nodes: list[Node] = []
     executor = None
     stop = _Stop()
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {sig: signal.signal(sig, stop) for sig in stop_signals()}
     status = 0
     try:
         try:
@@ -478,8 +478,8 @@ def run_main(prog: str, args: Sequence[str] | None,
     except KeyboardInterrupt:
         status = 0
     finally:
-        # the stop flag stays the handler until everything is shut down: a further Ctrl-C
-        # or SIGTERM during close() (the ramp to rest) is noted, never a KeyboardInterrupt
+        # the stop flag stays the handler until everything is shut down: a further stop
+        # signal during close() (the ramp to rest) is noted, never a KeyboardInterrupt
         # in the middle of it; then the handlers of before come back
         try:
             for node in reversed(nodes):

@@ -258,3 +258,21 @@ def test_record_process_killed_keeps_flushed_messages(loopback_context, isolated
     assert reader.recovered
     messages = [m for _, _, _, _, m in reader.decoded()]
     assert [m.linear.x for m in messages] == [float(i) for i in range(10)]
+
+
+def test_a_closed_terminal_stops_a_bag_command_as_ctrl_c_does_unless_under_nohup():
+    """SIGHUP asks record and replay to stop (the bag is finished); ignored, it stays so."""
+    from cob_icm_controller.cli.bag import _StopSignals
+    before = signal.getsignal(signal.SIGHUP)
+    with _StopSignals() as stop:
+        os.kill(os.getpid(), signal.SIGHUP)
+        assert stop.requested
+    assert signal.getsignal(signal.SIGHUP) is before
+    signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        with _StopSignals() as stop:
+            os.kill(os.getpid(), signal.SIGHUP)
+            assert not stop.requested
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, before)

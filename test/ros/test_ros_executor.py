@@ -1,7 +1,7 @@
 """The executors run_main can spin nodes on (runtime.make_executor): rclpy's EventsExecutor
 (the default) and the SingleThreadedExecutor ($COB_ICM_EXECUTOR=single).  With each, real
 nodes exchange messages, a parameter change rebuilds the controller's timer, the stop flag
-(SIGINT / SIGTERM) ends run_main cleanly, and the console scripts stop on a signal.
+(SIGINT / SIGTERM / SIGHUP) ends run_main cleanly, and the console scripts stop on a signal.
 """
 
 from __future__ import annotations
@@ -126,7 +126,7 @@ def test_run_main_runs_until_done(monkeypatch, kind):
 
 
 @pytest.mark.parametrize('kind', KINDS)
-@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM])
+@pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_run_main_stops_on_a_signal_and_closes_the_nodes(monkeypatch, kind, signum):
     monkeypatch.setenv(EXECUTOR_ENV, kind)
     made = []
@@ -139,6 +139,25 @@ def test_run_main_stops_on_a_signal_and_closes_the_nodes(monkeypatch, kind, sign
     assert run_main('pinger', [], make) == 0
     assert made[0].got >= 5 and made[0].closed
     assert signal.getsignal(signum) is handler              # the handler is given back
+
+
+@pytest.mark.parametrize('kind', KINDS)
+def test_run_main_under_nohup_runs_on_through_a_sighup(monkeypatch, kind):
+    """SIGHUP ignored when run_main starts (nohup): it stays ignored, the nodes run on."""
+    monkeypatch.setenv(EXECUTOR_ENV, kind)
+    made = []
+
+    def make(context):
+        made.append(_Pinger(context, signal.SIGHUP))      # a SIGHUP at the fifth ping
+        return made
+
+    previous = signal.signal(signal.SIGHUP, signal.SIG_IGN)
+    try:
+        assert run_main('pinger', [], make, done=lambda: made[0].got >= 20) == 0
+        assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGHUP, previous)
+    assert made[0].got >= 20 and made[0].closed
 
 
 class _Flooded(Node):

@@ -204,8 +204,8 @@ def test_signals_during_the_ramp_still_end_in_rest(watch, processes):
     moving(executor, tap)
     tap.destroy_timer(drive)
     n = len(tap.got['wheel_commands'])
-    controller.send_signal(signal.SIGINT)
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGINT, signal.SIGTERM):
+    controller.send_signal(signal.SIGHUP)         # its terminal closed: stop as on Ctrl-C
+    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
         spin_for(executor, 0.08)
         controller.send_signal(sig)
     wait_for(executor, lambda: controller.poll() is not None, timeout=10.0,
@@ -238,14 +238,15 @@ def wait_for_rclpy_loaded(proc, timeout: float = 30.0) -> None:
     raise AssertionError('rclpy never loaded')
 
 
-@pytest.mark.parametrize('after', [0.0, 0.2, 0.5])
+@pytest.mark.parametrize('after, signum', [(0.0, signal.SIGINT), (0.2, signal.SIGHUP),
+                                           (0.5, signal.SIGTERM)])
 def test_a_signal_during_start_up_ends_the_node_without_a_traceback(domain, processes,
-                                                                    after):
+                                                                    after, signum):
     for exe in ('icm_controller', 'fake_base'):
         proc = processes(exe, *PARAMS)
         wait_for_rclpy_loaded(proc)
         time.sleep(after)          # the moment of the signal is the test's parameter
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         proc.wait(timeout=20.0)
         text = output(proc)
         assert 'Traceback' not in text and 'KeyboardInterrupt' not in text, text
