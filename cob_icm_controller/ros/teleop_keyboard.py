@@ -154,7 +154,10 @@ def main(args=None) -> int:
     nodes: list[KeyboardTeleopNode] = []
 
     def echo(line: str) -> None:
-        print(line, flush=True)
+        try:
+            print(line, flush=True)
+        except OSError:                      # the terminal hung up: nowhere to show it
+            pass
 
     def make(context):
         nodes.append(KeyboardTeleopNode(context=context, echo=echo))
@@ -163,7 +166,10 @@ def main(args=None) -> int:
 
     def poll() -> None:
         while nodes and select.select([fd], [], [], 0.0)[0]:
-            data = os.read(fd, 1)
+            try:
+                data = os.read(fd, 1)
+            except OSError:                  # the terminal hung up (EIO): as end of input
+                data = b''
             if not data:                     # end of input: stop and leave
                 raise KeyboardInterrupt
             nodes[0].handle_key(data.decode('latin-1'))
@@ -172,7 +178,10 @@ def main(args=None) -> int:
         tty.setcbreak(fd)                    # keys one by one, no echo; Ctrl-C still SIGINT
         return run_main(NODE_NAME, args, make, poll=poll)
     finally:
-        termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+        try:
+            termios.tcsetattr(fd, termios.TCSADRAIN, saved)
+        except termios.error:                # the terminal hung up: no mode to give back
+            pass
 
 
 if __name__ == '__main__':

@@ -5,12 +5,14 @@ discovery on localhost only.
 
 from __future__ import annotations
 
+import fcntl
 import os
 from pathlib import Path
 import pty
 import select
 import signal
 import sys
+import termios
 import time
 
 from geometry_msgs.msg import Twist
@@ -66,11 +68,22 @@ def test_controller_and_fake_base_processes_follow_twist_from_a_third(local, pro
         assert 'Traceback' not in output(proc)
 
 
-def test_keyboard_teleop_on_a_terminal_publishes_keys_and_zero_on_exit(local, processes):
+def _controlling_terminal() -> None:
+    """In the child, after setsid: make its stdin (the pty) its controlling terminal."""
+    fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+
+@pytest.mark.parametrize('ending', ['ctrl-c', 'hangup'])
+def test_keyboard_teleop_on_a_terminal_publishes_keys_and_zero_on_exit(local, processes,
+                                                                       ending):
+    """Keys drive; Ctrl-C, or the terminal closing (SIGHUP, then EIO), ends it with a zero
+    Twist, exit 0 and no traceback.
+    """
     ctx, executor, tap = local
     master, slave = pty.openpty()
     try:
-        teleop = processes('teleop_keyboard', stdin=slave, stdout=slave)
+        teleop = processes('teleop_keyboard', stdin=slave, stdout=slave,
+                           start_new_session=True, preexec_fn=_controlling_terminal)
         os.close(slave)
         seen = b''
         deadline = time.monotonic() + 20.0
@@ -87,8 +100,16 @@ def test_keyboard_teleop_on_a_terminal_publishes_keys_and_zero_on_exit(local, pr
         os.write(master, b'i')
         wait_for(executor, lambda: bool(got) and (got[-1].linear.x, got[-1].angular.z)
                  == (0.3, 0.0), what='forward Twist')
-        assert stop(teleop, executor) == 0
-        assert (got[-1].linear.x, got[-1].linear.y, got[-1].angular.z) == (0.0, 0.0, 0.0)
+        if ending == 'ctrl-c':
+            assert stop(teleop, executor) == 0
+        else:
+            os.close(master)                                # the terminal goes away
+            master = None
+            wait_for(executor, lambda: teleop.poll() is not None, 10.0, 'teleop to exit')
+            assert teleop.returncode == 0, output(teleop)
+        wait_for(executor, lambda: (got[-1].linear.x, got[-1].linear.y, got[-1].angular.z)
+                 == (0.0, 0.0, 0.0), 2.0, 'the zero Twist')
         assert 'Traceback' not in output(teleop)
     finally:
-        os.close(master)
+        if master is not None:
+            os.close(master)
