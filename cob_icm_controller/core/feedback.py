@@ -10,6 +10,15 @@ import numpy as np
 
 from .base import WheelState
 
+#: s of motion at the limits a measurement may be ahead of its receive time: messages of one
+#: source published over this long can arrive together (a late delivery, a stalled reader)
+SLACK_S = 0.1
+#: fraction of a joint's rate limit its measured rate may differ by beyond its acceleration
+#: limit (measurement noise)
+SLACK_RATE = 0.1
+#: s after a refused message during which the measurement is in dispute
+DISPUTE_S = 1.0
+
 
 class JointFeedback:
     """The latest measured position and velocity of every wheel joint, merged by name.
@@ -30,6 +39,38 @@ class JointFeedback:
         self.wall_ns = [-1] * len(self.names)
         self._complete = not self.names
         self._pairs: dict[tuple[str, ...], tuple[tuple[int, int], ...]] = {}
+        #: per joint: the rate and acceleration limits (rad/s, rad/s^2) a measurement may
+        #: move by between two messages; empty: every message is taken (see :meth:`limit`)
+        self._rate: list[float] = []
+        self._accel: list[float] = []
+        self._hold_ns = 0
+        #: messages refused because they disagree with the joints' fresh measured state
+        self.disagreeing = 0
+        #: steady clock (ns) of the last refusal (-1: none)
+        self.disagreed_wall_ns = -1
+        #: messages taken that moved a joint further than its limits allow after its
+        #: measurement had gone stale (a restarted or replaced source): the state jumped
+        self.jumps = 0
+
+    def limit(self, steer_rate: float, steer_accel: float, drive_rate: float,
+              drive_accel: float, hold: float) -> None:
+        """Refuse measurements no wheel can have moved to since the joint's last one.
+
+        A message whose value for a wheel joint is further from that joint's measurement of
+        less than ``hold`` s ago than the joint's limits allow in the time between (plus
+        :data:`SLACK_S` of motion and :data:`SLACK_RATE` of the rate limit for noise) is
+        refused whole: it comes from another source of the same joints (a second driver, a
+        replayed bag, a joint_state_publisher's zeros), and taking it would make the state
+        the commands are held against jump between two bases.  Once a joint's last
+        measurement is ``hold`` s old it is stale and the next message is taken, whatever
+        it says (a restarted base); such a jump is counted in :attr:`jumps`.  While
+        messages are refused the measurement is in dispute (:meth:`disputed`).
+        """
+        n = self._n
+        m = len(self.names) - n
+        self._rate = [steer_rate] * n + [drive_rate] * m
+        self._accel = [steer_accel] * n + [drive_accel] * m
+        self._hold_ns = int(round(hold * 1e9))
 
     @property
     def position(self) -> np.ndarray:
@@ -67,6 +108,17 @@ class JointFeedback:
             return False
         pos, vel, rec, wall = self._position, self._velocity, self._received_ns, self.wall_ns
         wall_ns = time.monotonic_ns()
+        if self._rate:
+            jumped = False
+            for i, k in pairs:
+                if not self._plausible(i, position[k], velocity[k], now_ns):
+                    if 0 <= now_ns - rec[i] < self._hold_ns:
+                        self.disagreeing += 1
+                        self.disagreed_wall_ns = wall_ns
+                        return False
+                    jumped = True
+            if jumped:
+                self.jumps += 1
         for i, k in pairs:
             pos[i] = position[k]
             vel[i] = velocity[k]
@@ -75,6 +127,26 @@ class JointFeedback:
         if not self._complete:
             self._complete = min(rec) >= 0
         return True
+
+    def _plausible(self, i: int, position: float, velocity: float, now_ns: int) -> bool:
+        """Return whether joint ``i`` can have moved to these values since its last ones."""
+        last = self._received_ns[i]
+        if last < 0:
+            return True
+        dt = max(now_ns - last, 0) * 1e-9 + SLACK_S
+        rate, accel = self._rate[i], self._accel[i]
+        step = (position - self._position[i] + math.pi) % (2.0 * math.pi) - math.pi
+        return (abs(step) <= rate * dt
+                and abs(velocity - self._velocity[i]) <= accel * dt + SLACK_RATE * rate)
+
+    def disputed(self, wall_now_ns: int) -> bool:
+        """Return whether a message was refused within :data:`DISPUTE_S` (steady clock).
+
+        Two sources of the same joints publish: which one is the base cannot be told, so
+        the measurement is not to be trusted until the other one has been quiet that long.
+        """
+        last = self.disagreed_wall_ns
+        return last >= 0 and wall_now_ns - last < DISPUTE_S * 1e9
 
     @property
     def complete(self) -> bool:

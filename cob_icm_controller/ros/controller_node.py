@@ -41,6 +41,11 @@ Feedback loss: when some wheel joint has not been measured for ``feedback_timeou
 (checked every cycle), diagnostics go to ERROR (naming the joints in ``stale_joints``) and
 the target becomes rest (rho ramps down within its limit, steering angles held); when
 joint_states come back the core is reset to the measured state, as at start-up.
+A second source of the wheel joints: messages that disagree with the fresh measurement
+beyond the wheels' limits are refused (``disagreeing_joint_states``); while they come and
+for a second after, diagnostics are at ERROR, the target is rest and the guard holds each
+command to the previous one (JointFeedback.limit); then the core restarts from the
+measured state.
 
 Start-up: nothing is commanded until every wheel joint has been seen on ``joint_states``;
 then the controller core is reset to the measured state (no jump in any set point).  Until
@@ -99,9 +104,9 @@ NODE_NAME = 'icm_controller'
 DIAGNOSTIC_KEYS = (
     'controller', 'rate_hz', 'active_source', 'target_rho', 'target_phi', 'target_theta',
     'icm_rho', 'icm_phi', 'icm_theta', 'max_steer_rate_cmd', 'feedback_age',
-    'rejected_twists', 'limited_twists', 'rejected_joint_states', 'stale_joints',
-    'feedback_losses', 'cycles', 'early_cycles', 'guard_corrected_cycles', 'guard_last',
-    'restarts', 'held_cycles', 'problems')
+    'rejected_twists', 'limited_twists', 'rejected_joint_states', 'disagreeing_joint_states',
+    'stale_joints', 'feedback_losses', 'cycles', 'early_cycles', 'guard_corrected_cycles',
+    'guard_last', 'restarts', 'held_cycles', 'problems')
 
 
 # ------------------------------------------------------------------------ the node
@@ -147,6 +152,8 @@ class IcmControllerNode(Node):
         # core objects: the controller, the measured joints, the Twist sources, the guard
         self.controller = s.make_controller()
         self.feedback = JointFeedback(s.base.steer_joints, s.base.drive_joints)
+        self._limit_feedback(s)
+        self._jumps_seen = 0
         self.sources = [Source(topic, prio) for topic, prio in zip(s.sources, s.priorities)]
         self.output_guard = OutputGuard(s.base, 1.0 / s.rate_hz)
         # the cycle's state and counts (in the diagnostics)
@@ -160,6 +167,7 @@ class IcmControllerNode(Node):
         self.commands_published = 0
         self.rejected_joint_states = 0
         self.feedback_lost = False                # joint_states older than feedback_timeout
+        self.disputed = False                     # two sources of joint_states disagree
         self.feedback_losses = 0
         self.stale_joints: list[str] = []
         self.last_cycle_ns: int | None = None
@@ -271,8 +279,10 @@ class IcmControllerNode(Node):
             # joint_states before its /clock): the receive time is unknown, and stamped 0
             # it would read as half a second old at the first cycle (a spurious "lost")
             return
+        refused = self.feedback.disagreeing
         self.feedback.update_values(names, position, velocity, now_ns)
-        self.odometry_output.measure(raw, self.feedback, now_ns)
+        if self.feedback.disagreeing == refused:     # (a refused one moves no odometry)
+            self.odometry_output.measure(raw, self.feedback, now_ns)
 
     def _on_cycle(self) -> None:
         now_ns = self._now_ns()
@@ -303,7 +313,7 @@ class IcmControllerNode(Node):
         if source is not self.active:
             self.get_logger().info(f'active source: {source.topic if source else "none"}')
             self.active = source
-        if source is None or self.feedback_lost:   # ramp down to rest, keep the steering
+        if source is None or self.feedback_lost or self.disputed:   # ramp down to rest
             target = np.array([0.0, self.target[1], self.target[2]])
         else:
             icm = twist_to_icm(source.twist, s.model.d_max, self.target[1], self.target[2])
@@ -346,6 +356,21 @@ class IcmControllerNode(Node):
             self.cmd_vel_active_pub.publish(msg)
         self._publish_diagnostics(now_ns, cmd)
 
+    def _limit_feedback(self, s: ControllerSettings) -> None:
+        """Have the joint feedback refuse states the wheels cannot have moved to."""
+        base = s.base
+        self.feedback.limit(base.max_steer_rate, base.max_steer_accel, base.max_drive_rate,
+                            base.max_drive_accel, s.feedback_timeout)
+
+    def _joint_state_publishers(self) -> str:
+        """Name the nodes publishing on joint_states (for the refusal's message)."""
+        try:
+            infos = self.get_publishers_info_by_topic(self._joint_sub.topic_name)
+        except Exception:          # noqa: BLE001 - a graph query during shutdown
+            return 'publishers unknown'
+        names = sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos})
+        return f'{len(infos)} publishers on joint_states: {", ".join(names)}'
+
     # ------------------------------------------------------------ the cycle's steps
     def _continuous(self, now_ns: int) -> bool:
         """Return whether the core may go on from its belief; re-seed it when not.
@@ -354,6 +379,11 @@ class IcmControllerNode(Node):
         does not know (the base's watchdog braked them): the core restarts from the first
         joint_states received after the break; cycles before those arrive publish nothing.
         """
+        if self.feedback.jumps != self._jumps_seen:
+            self._jumps_seen = self.feedback.jumps
+            self.get_logger().warning('joint_states jumped after they had gone stale (a '
+                                      'restarted base?): restarting from them')
+            self._break_continuity()
         last = self.last_command_stamp_ns
         if last is not None and self._reseed_after_ns is None:
             reason = continuity_break((now_ns - last) * 1e-9, 1.0 / self.settings.rate_hz)
@@ -376,7 +406,23 @@ class IcmControllerNode(Node):
         return True
 
     def _watch_feedback(self, now_ns: int) -> None:
-        """Note a loss of joint_states (command rest) and a return (restart from them)."""
+        """Note a loss of joint_states (command rest) and a return (restart from them).
+
+        Also a dispute (two sources of the wheel joints, see JointFeedback.limit): rest is
+        commanded, the guard holds each command to the previous one instead of a
+        measurement that may be the other source's, and when the dispute is over the core
+        restarts from the measured state.
+        """
+        disputed = self.feedback.disputed(time.monotonic_ns())
+        if disputed and not self.disputed:
+            self.get_logger().error(
+                'joint_states of two sources disagree beyond the wheels\' limits (another '
+                f'publisher of the wheel joints; {self._joint_state_publishers()}): '
+                'commanding rest until only one publishes them')
+        elif self.disputed and not disputed:
+            self.get_logger().info('joint_states agree again: restarting from them')
+            self._break_continuity()
+        self.disputed = disputed
         timeout = self.settings.feedback_timeout
         stale_joints = self.feedback.stale(now_ns, timeout)
         self.stale_joints = stale_joints         # for this cycle's diagnostics
@@ -390,6 +436,7 @@ class IcmControllerNode(Node):
                     f'{", ".join(stale_joints)}): commanding rest')
         elif not stale and self.feedback_lost:
             self.feedback_lost = False
+            self._jumps_seen = self.feedback.jumps     # this reset takes the jump in too
             self.controller.reset(self.feedback.state())
             self.target = np.array([0.0, self.controller.phi, self.controller.theta])
             self.get_logger().info('joint_states back: restarted from the measured wheel '
@@ -463,6 +510,10 @@ class IcmControllerNode(Node):
             elif self._reseed_after_ns is not None:
                 level = DiagnosticStatus.WARN
                 message = 'waiting for fresh joint_states to restart from (stall or clock jump)'
+            if self.disputed:
+                level = DiagnosticStatus.ERROR
+                message = ('joint_states of two sources disagree beyond the wheels\' limits '
+                           '(another publisher of the wheel joints): commanding rest')
         if self.watch.problems:
             level = DiagnosticStatus.ERROR
             message = '; '.join(self.watch.problems)
@@ -479,6 +530,7 @@ class IcmControllerNode(Node):
             str(sum(src.rejected for src in self.sources)),
             str(sum(src.limited for src in self.sources)),
             str(self.rejected_joint_states),
+            str(self.feedback.disagreeing),
             ' '.join(self.stale_joints) if self.started else '',
             str(self.feedback_losses),
             str(self.cycles),
@@ -499,6 +551,7 @@ class IcmControllerNode(Node):
         controller.continue_from(self.controller)
         self.controller = controller
         self.odometry_output.odometry.model = settings.model
+        self._limit_feedback(settings)
         guard = OutputGuard(settings.base, 1.0 / settings.rate_hz)
         guard.previous, guard.corrected = self.output_guard.previous, self.output_guard.corrected
         self.output_guard = guard

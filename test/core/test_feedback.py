@@ -1,11 +1,12 @@
 """Joint feedback: partial JointStates merged by joint name, their age and staleness."""
 
 import math
+import time
 
 import numpy as np
 import pytest
 
-from cob_icm_controller.core.feedback import JointFeedback
+from cob_icm_controller.core.feedback import DISPUTE_S, JointFeedback
 
 STEER = ('s0', 's1')
 DRIVE = ('d0', 'd1')
@@ -57,3 +58,103 @@ def test_each_measurement_notes_the_steady_clock():
     assert feedback.wall_ns == [-1] * 4
     feedback.update_values(('d0',), [0.0], [0.0], 7)
     assert feedback.wall_ns[2] > 0 and feedback.wall_ns[:2] == [-1, -1]
+
+
+MS = 1_000_000                      # ns
+
+
+def _limited() -> JointFeedback:
+    """Steering 24.4 rad/s and 100 rad/s^2, drives 12.267 rad/s and 20 rad/s^2, 0.5 s hold."""
+    feedback = JointFeedback(STEER, DRIVE)
+    feedback.limit(24.4, 100.0, 12.267, 20.0, 0.5)
+    return feedback
+
+
+def test_states_a_wheel_can_reach_are_taken_at_full_acceleration():
+    feedback = _limited()
+    names = STEER + DRIVE
+    v = 0.0
+    for k in range(200):                           # 2 s at 100 Hz, drives at 20 rad/s^2
+        v = min(v + 0.2, 12.267)
+        assert feedback.update_values(names, [0.3, 0.3, 0.1 * k, 0.1 * k],
+                                      [0.0, 0.0, v, v], k * 10 * MS)
+    assert feedback.disagreeing == 0 and feedback.jumps == 0
+    # a late delivery: the base's messages of 100 ms arrive at once
+    for j in range(10):
+        assert feedback.update_values(names, [0.3, 0.3, 20.0 + 0.12 * j, 20.0 + 0.12 * j],
+                                      [0.0, 0.0, 12.267, 12.267], 2000 * MS + j)
+    assert feedback.disagreeing == 0
+
+
+def test_a_second_source_of_the_same_joints_is_refused_while_the_first_is_fresh():
+    feedback = _limited()
+    names = STEER + DRIVE
+    real = ([0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0])
+    zeros = ([0.0] * 4, [0.0] * 4)                 # a joint_state_publisher: no velocity
+    t = 0
+    for k in range(50):
+        t += 10 * MS
+        assert feedback.update_values(names, *real, t)
+        assert not feedback.update_values(names, *zeros, t + MS)
+    assert feedback.disagreeing == 50
+    assert feedback.disputed(time.monotonic_ns())
+    assert not feedback.disputed(time.monotonic_ns() + int(DISPUTE_S * 1e9))
+    np.testing.assert_array_equal(feedback.state().drive_rate, [8.0, 8.0])
+    np.testing.assert_array_equal(feedback.received_ns[2:], [t, t])    # not refreshed
+    # a message of one joint alone is judged on that joint
+    assert not feedback.update_values(('d1',), [42.0], [0.0], t + 2 * MS)
+    assert feedback.update_values(('elbow',), [0.0], [0.0], t + 3 * MS) is False
+    assert feedback.disagreeing == 51
+
+
+def test_after_the_hold_a_jump_is_taken_and_counted():
+    feedback = JointFeedback(STEER, DRIVE)
+    feedback.limit(24.4, 100.0, 12.267, 20.0, 0.1)          # a short hold: 0.1 s
+    names = STEER + DRIVE
+    assert feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0], 0)
+    # the base gone 0.09 s: a restarted one at rest (8 rad/s less than 20 rad/s^2 allow
+    # in 0.19 s) is still refused ...
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 90 * MS)
+    assert feedback.jumps == 0
+    # ... from 0.1 s on it is the measurement, and the jump is counted
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, 150 * MS)
+    assert feedback.jumps == 1 and feedback.disagreeing == 1
+    np.testing.assert_array_equal(feedback.state().drive_rate, [0.0, 0.0])
+    # a clock that went back: nothing to judge the step by, so it is taken (the node
+    # re-seeds on the clock jump)
+    assert feedback.update_values(names, [1.0] * 4, [5.0] * 4, 100 * MS)
+
+
+def test_within_the_hold_a_slower_return_is_what_the_wheels_can_do():
+    feedback = _limited()
+    names = STEER + DRIVE
+    assert feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0], 0)
+    assert not feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0] * 4, 200 * MS)
+    # 0.4 s: braking from 8 rad/s to rest is within 20 rad/s^2 (plus the slack)
+    assert feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0] * 4, 400 * MS)
+    assert feedback.jumps == 0
+
+
+def test_without_limits_every_message_is_taken():
+    feedback = JointFeedback(STEER, DRIVE)
+    names = STEER + DRIVE
+    assert feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0], 0)
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, MS)
+    assert feedback.disagreeing == 0 and feedback.jumps == 0
+    assert not feedback.disputed(time.monotonic_ns())
+
+
+@pytest.mark.parametrize('joint, value, velocity', [
+    (2, 40.0 + 12.267 * 0.111 + 0.05, 8.0),        # a drive ahead of its rate limit
+    (2, 40.0, 8.0 + 20.0 * 0.111 + 1.3),           # a drive rate beyond its acceleration
+    (0, 0.3, 100.0 * 0.111 + 2.6),                 # a steering rate beyond its acceleration
+])
+def test_each_limit_alone_refuses(joint, value, velocity):
+    feedback = _limited()
+    names = STEER + DRIVE
+    position, rates = [0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0]
+    assert feedback.update_values(names, position, rates, 0)
+    position, rates = list(position), list(rates)
+    position[joint], rates[joint] = value, velocity
+    assert not feedback.update_values(names, position, rates, 11 * MS)
+    assert feedback.disagreeing == 1

@@ -183,15 +183,16 @@ def test_partial_joint_states_between_two_cycles_are_all_merged(context, executo
                        velocity=[8.0, *[0.5] * n]),
             JointState(name=drive[:1], position=[math.nan]),             # refused
             JointState(name=drive[::-1], position=[10.0 + k for k in range(n)]),
-            JointState(name=drive[:1], position=[42.0], velocity=[-1.0]),
+            # the last of a joint counts (a step its limits allow: see test_feedback.py)
+            JointState(name=drive[:1], position=[13.5], velocity=[-1.0]),
         ]
         for msg in msgs:
             pub.publish(msg)
         wait_for(executor, lambda: ctrl.rejected_joint_states == 1
-                 and ctrl.feedback.position[n] == 42.0, timeout=5.0, what='the messages')
+                 and ctrl.feedback.position[n] == 13.5, timeout=5.0, what='the messages')
         assert ctrl.cycles == cycles
         assert ctrl.feedback.complete
-        expect_pos = [*range(n), 42.0, *[10.0 + n - 1 - j for j in range(1, n)]]
+        expect_pos = [*range(n), 13.5, *[10.0 + n - 1 - j for j in range(1, n)]]
         np.testing.assert_array_equal(ctrl.feedback.position, expect_pos)
         np.testing.assert_array_equal(ctrl.feedback.velocity,
                                       [0.5] * n + [-1.0] + [0.0] * (n - 1))

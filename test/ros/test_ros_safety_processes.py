@@ -75,7 +75,7 @@ def moving(executor, tap, speed: float = 5.0) -> None:
 
 
 def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0,
-                        by_stamp: bool = True) -> float:
+                        by_stamp: bool = True, keep=None) -> float:
     """Return the largest difference of the commands from ``start`` on from the wheel states.
 
     The controller held each command against the joint_states it had received when its
@@ -88,15 +88,17 @@ def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0,
     ``by_stamp`` (the stamps are not comparable: a foreign /clock) the candidates are the
     last five joint_states (50 ms of the base's output) this process received before the
     command.  The closest candidate counts.  Only joint_states from ``first_state`` on
-    are candidates (a restarted base's, not the dead one's); ``joints`` picks the steering
-    or drive rates.
+    are candidates (a restarted base's, not the dead one's), and of those the ones
+    ``keep(msg)`` is true for (default: all); ``joints`` picks the steering or drive rates.
     """
-    got = tap.got['joint_states'][first_state:]
+    got = [m for m in tap.got['joint_states'][first_state:] if keep is None or keep(m)]
     if by_stamp:
         js_t = np.array([convert.stamp_ns(m.header.stamp) for m in got])
         cmd_t = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands']]
     else:
-        js_t = np.array(tap.log_ns['joint_states'][first_state:])
+        js_t = np.array([t for t, m in zip(tap.log_ns['joint_states'][first_state:],
+                                           tap.got['joint_states'][first_state:])
+                         if keep is None or keep(m)])
         cmd_t = tap.log_ns['wheel_commands']
     order = np.argsort(js_t, kind='stable')
     js_t = js_t[order]
@@ -368,3 +370,45 @@ def test_use_sim_time_set_at_run_time_without_a_clock_is_said(watch, processes):
                                    t, level, message, _ in
                                    statuses(tap, '/icm_controller: ICM control') if t >= t1),
              timeout=2.0, what='diagnostics about the missing /clock')
+
+
+
+def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is_an_error(
+        watch, processes):
+    """A second publisher of the wheel joints (a joint_state_publisher's zeros at 100 Hz)
+    beside the base: the controller takes neither for the measurement, ramps to rest from
+    its previous commands (no step from the real wheel states), reports an ERROR naming the
+    publishers, and drives again from the base's states once the other one is gone.
+    """
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS)
+    processes('fake_base', *PARAMS)
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.4))
+    moving(executor, tap)
+    other = tap.create_publisher(JointState, 'joint_states', 10)
+    zeros = JointState(name=list(BASE.steer_joints) + list(BASE.drive_joints),
+                       position=[0.0] * 8)                   # no velocities, as it sends
+    started_ns, t1 = time.time_ns(), time.monotonic_ns()
+    timer = tap.create_timer(0.01, lambda: other.publish(zeros))
+    wait_for(executor, lambda: any(level == ERROR and 'two sources' in message
+                                   for t, level, message, _ in
+                                   statuses(tap, '/icm_controller: ICM control') if t >= t1),
+             timeout=5.0, what='the ERROR about two sources')
+    wait_for(executor, lambda: np.max(np.abs(drive_rates(tap.got['wheel_commands'][-1])))
+             < 0.01, timeout=10.0, what='the base ramped to rest')
+    tap.destroy_timer(timer)
+    n = first_stamped_after(tap.got['wheel_commands'], started_ns)
+    base_only = lambda m: len(m.velocity) > 0                # noqa: E731 - fake_base's
+    reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
+    worst = steps_from_measured(tap, n, DRIVE, keep=base_only)
+    print(f'{len(tap.got["wheel_commands"]) - n} commands beside a second joint_states '
+          f'source; largest step from the base\'s drive rates {worst:.3f} rad/s')
+    assert worst <= reach                    # unguarded against the zeros: 6.96 rad/s
+    text = output(controller)
+    assert 'publishers on joint_states' in text and 'Traceback' not in text
+    refused = [int(v['disagreeing_joint_states'])
+               for *_, v in statuses(tap, '/icm_controller: ICM control')]
+    assert refused[-1] > 0
+    # the other source gone: after its dispute ends the controller drives again
+    moving(executor, tap)
+    assert 'agree again' in output(controller)
