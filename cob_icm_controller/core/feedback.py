@@ -46,8 +46,8 @@ class JointFeedback:
         self._hold_ns = 0
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
-        #: steady clock (ns) of the last refusal (-1: none)
-        self.disagreed_wall_ns = -1
+        #: steady clock (ns) of the last two refusals (-1: none)
+        self.disagreed_wall_ns = [-1, -1]
         #: messages taken that moved a joint further than its limits allow after its
         #: measurement had gone stale (a restarted or replaced source): the state jumped
         self.jumps = 0
@@ -64,7 +64,8 @@ class JointFeedback:
         the commands are held against jump between two bases.  Once a joint's last
         measurement is ``hold`` s old it is stale and the next message is taken, whatever
         it says (a restarted base); such a jump is counted in :attr:`jumps`.  While
-        messages are refused the measurement is in dispute (:meth:`disputed`).
+        messages are refused again and again the measurement is in dispute
+        (:meth:`disputed`).
         """
         n = self._n
         m = len(self.names) - n
@@ -114,7 +115,7 @@ class JointFeedback:
                 if not self._plausible(i, position[k], velocity[k], now_ns):
                     if 0 <= now_ns - rec[i] < self._hold_ns:
                         self.disagreeing += 1
-                        self.disagreed_wall_ns = wall_ns
+                        self.disagreed_wall_ns = [self.disagreed_wall_ns[1], wall_ns]
                         return False
                     jumped = True
             if jumped:
@@ -140,13 +141,16 @@ class JointFeedback:
                 and abs(velocity - self._velocity[i]) <= accel * dt + SLACK_RATE * rate)
 
     def disputed(self, wall_now_ns: int) -> bool:
-        """Return whether a message was refused within :data:`DISPUTE_S` (steady clock).
+        """Return whether two messages were refused within :data:`DISPUTE_S` of each other,
+        the later one within :data:`DISPUTE_S` of now (steady clock).
 
         Two sources of the same joints publish: which one is the base cannot be told, so
         the measurement is not to be trusted until the other one has been quiet that long.
+        One refused message alone (a glitch) is only refused.
         """
-        last = self.disagreed_wall_ns
-        return last >= 0 and wall_now_ns - last < DISPUTE_S * 1e9
+        before, last = self.disagreed_wall_ns
+        window = DISPUTE_S * 1e9
+        return before >= 0 and last - before < window and wall_now_ns - last < window
 
     @property
     def complete(self) -> bool:

@@ -42,8 +42,8 @@ Feedback loss: when some wheel joint has not been measured for ``feedback_timeou
 the target becomes rest (rho ramps down within its limit, steering angles held); when
 joint_states come back the core is reset to the measured state, as at start-up.
 A second source of the wheel joints: messages that disagree with the fresh measurement
-beyond the wheels' limits are refused (``disagreeing_joint_states``); while they come and
-for a second after, diagnostics are at ERROR, the target is rest and the guard holds each
+beyond the wheels' limits are refused (``disagreeing_joint_states``); while they come
+again and again and for a second after, diagnostics are at ERROR, the target is rest and the guard holds each
 command to the previous one (JointFeedback.limit); then the core restarts from the
 measured state.
 
@@ -369,7 +369,8 @@ class IcmControllerNode(Node):
         except Exception:          # noqa: BLE001 - a graph query during shutdown
             return 'publishers unknown'
         names = sorted({f'{i.node_namespace.rstrip("/")}/{i.node_name}' for i in infos})
-        return f'{len(infos)} publishers on joint_states: {", ".join(names)}'
+        plural = '' if len(infos) == 1 else 's'
+        return f'{len(infos)} publisher{plural} on joint_states: {", ".join(names)}'
 
     # ------------------------------------------------------------ the cycle's steps
     def _continuous(self, now_ns: int) -> bool:
@@ -416,9 +417,9 @@ class IcmControllerNode(Node):
         disputed = self.feedback.disputed(time.monotonic_ns())
         if disputed and not self.disputed:
             self.get_logger().error(
-                'joint_states of two sources disagree beyond the wheels\' limits (another '
-                f'publisher of the wheel joints; {self._joint_state_publishers()}): '
-                'commanding rest until only one publishes them')
+                'joint_states jump beyond what the wheels can do from their measured state '
+                f'(a second source of the wheel joints? {self._joint_state_publishers()}): '
+                'refused; commanding rest until they agree for a second')
         elif self.disputed and not disputed:
             self.get_logger().info('joint_states agree again: restarting from them')
             self._break_continuity()
@@ -512,8 +513,8 @@ class IcmControllerNode(Node):
                 message = 'waiting for fresh joint_states to restart from (stall or clock jump)'
             if self.disputed:
                 level = DiagnosticStatus.ERROR
-                message = ('joint_states of two sources disagree beyond the wheels\' limits '
-                           '(another publisher of the wheel joints): commanding rest')
+                message = ('joint_states jump beyond the wheels\' limits (a second source of '
+                           'the wheel joints?): refused, commanding rest')
         if self.watch.problems:
             level = DiagnosticStatus.ERROR
             message = '; '.join(self.watch.problems)

@@ -135,6 +135,18 @@ def test_within_the_hold_a_slower_return_is_what_the_wheels_can_do():
     assert feedback.jumps == 0
 
 
+def test_one_refused_message_alone_is_no_dispute():
+    feedback = _limited()
+    names = STEER + DRIVE
+    real = ([0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 8.0, 8.0])
+    assert feedback.update_values(names, *real, 0)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, MS)      # a glitch
+    assert feedback.disagreeing == 1 and not feedback.disputed(time.monotonic_ns())
+    assert feedback.update_values(names, *real, 10 * MS)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 11 * MS)  # and again
+    assert feedback.disputed(time.monotonic_ns())
+
+
 def test_without_limits_every_message_is_taken():
     feedback = JointFeedback(STEER, DRIVE)
     names = STEER + DRIVE

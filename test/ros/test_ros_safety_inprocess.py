@@ -1,5 +1,5 @@
 """In one process (lockstep on simulated time): a rate change while driving, gains the
-discrete loop cannot take, JointStates that are too big or name a joint twice.
+discrete loop cannot take, JointStates that are too big, name a joint twice or stray.
 """
 
 from __future__ import annotations
@@ -102,3 +102,24 @@ def test_the_source_lock_follows_the_first_source_until_it_falls_silent():
     assert not lock.accept('/b@h:3', 600_000_000)            # 0.5 s after /a@h:1: still
     assert lock.accept('/b@h:3', 600_000_001)                # silent longer: let go
     assert lock.source == '/b@h:3' and not lock.accept('/a@h:1', 650_000_000)
+
+
+def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig):
+    """A single JointState of the wheel joints far from their state (a driver's glitch):
+    refused and counted, not taken as the measurement, and no stop for it.
+    """
+    r = rig(WATCH)
+
+    def drive(t):
+        r.tap.twist('cmd_vel', 0.6, 0.0, 0.0)
+
+    r.run_for(3.0, each_step=drive)
+    r.flush()
+    names = list(BASE['steer_joints']) + list(BASE['drive_joints'])
+    n = len(r.tap.got['wheel_commands'])
+    r.tap.publish('joint_states', JointState(name=names, position=[0.0] * 8))
+    r.run_for(2.0, each_step=drive)
+    r.flush()
+    assert r.ctrl.feedback.disagreeing == 1 and r.ctrl.restarts == 0
+    rates = [min(np.abs(m.points[0].velocities[4:])) for m in r.tap.got['wheel_commands'][n:]]
+    assert len(rates) >= 35 and min(rates) > 7.0          # driving at 8 rad/s throughout

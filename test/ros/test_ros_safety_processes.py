@@ -390,10 +390,10 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
                        position=[0.0] * 8)                   # no velocities, as it sends
     started_ns, t1 = time.time_ns(), time.monotonic_ns()
     timer = tap.create_timer(0.01, lambda: other.publish(zeros))
-    wait_for(executor, lambda: any(level == ERROR and 'two sources' in message
+    wait_for(executor, lambda: any(level == ERROR and 'second source' in message
                                    for t, level, message, _ in
                                    statuses(tap, '/icm_controller: ICM control') if t >= t1),
-             timeout=5.0, what='the ERROR about two sources')
+             timeout=5.0, what='the ERROR about a second source')
     wait_for(executor, lambda: np.max(np.abs(drive_rates(tap.got['wheel_commands'][-1])))
              < 0.01, timeout=10.0, what='the base ramped to rest')
     tap.destroy_timer(timer)
@@ -405,7 +405,7 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
           f'source; largest step from the base\'s drive rates {worst:.3f} rad/s')
     assert worst <= reach                    # unguarded against the zeros: 6.96 rad/s
     text = output(controller)
-    assert 'publishers on joint_states' in text and 'Traceback' not in text
+    assert '2 publishers on joint_states: /fake_base, /' in text and 'Traceback' not in text
     refused = [int(v['disagreeing_joint_states'])
                for *_, v in statuses(tap, '/icm_controller: ICM control')]
     assert refused[-1] > 0
