@@ -141,9 +141,10 @@ class JointFeedback:
                 and abs(velocity - self._velocity[i]) <= accel * dt + SLACK_RATE * rate)
 
     def disputed(self, wall_now_ns: int) -> bool:
-        """Return whether two messages were refused within :data:`DISPUTE_S` of each other,
-        the later one within :data:`DISPUTE_S` of now (steady clock).
+        """Return whether the measurement is in dispute (steady clock ``wall_now_ns``).
 
+        It is when two messages were refused within :data:`DISPUTE_S` of each other, the
+        later one within :data:`DISPUTE_S` of now.
         Two sources of the same joints publish: which one is the base cannot be told, so
         the measurement is not to be trusted until the other one has been quiet that long.
         One refused message alone (a glitch) is only refused.

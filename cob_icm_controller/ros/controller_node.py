@@ -43,9 +43,9 @@ the target becomes rest (rho ramps down within its limit, steering angles held);
 joint_states come back the core is reset to the measured state, as at start-up.
 A second source of the wheel joints: messages that disagree with the fresh measurement
 beyond the wheels' limits are refused (``disagreeing_joint_states``); while they come
-again and again and for a second after, diagnostics are at ERROR, the target is rest and the guard holds each
-command to the previous one (JointFeedback.limit); then the core restarts from the
-measured state.
+again and again and for a second after, diagnostics are at ERROR, the target is rest and
+the guard holds each command to the previous one (JointFeedback.limit); then the core
+restarts from the measured state.
 
 Start-up: nothing is commanded until every wheel joint has been seen on ``joint_states``;
 then the controller core is reset to the measured state (no jump in any set point).  Until
