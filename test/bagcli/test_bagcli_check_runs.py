@@ -281,12 +281,15 @@ class _Probe:
         return any(abs(v) > 0.1 for v in self.drive_rates)
 
     def recorder_ready(self) -> bool:
-        """Return whether every topic icm_controller publishes has a second subscriber."""
-        topics = [name for name, _ in self.node.get_topic_names_and_types()
-                  if name in ('/wheel_commands', '/icm_state', '/cycle_inputs')]
-        return '/wheel_commands' in topics and all(
-            self.node.count_subscribers(t) >= (2 if t == '/wheel_commands' else 1)
-            for t in topics)
+        """Return whether the recorder subscribes to the controller's topics.
+
+        All three must be on this process's graph: seen with only some of them, the
+        recorder could still miss cycle_inputs' first message, the start's re-seed.
+        """
+        wanted = ('/wheel_commands', '/icm_state', '/cycle_inputs')
+        topics = {name for name, _ in self.node.get_topic_names_and_types()}
+        return all(t in topics and self.node.count_subscribers(t)
+                   >= (2 if t == '/wheel_commands' else 1) for t in wanted)
 
     def wait(self, condition, timeout: float) -> bool:
         """Spin until condition() holds or the monotonic deadline passes."""
