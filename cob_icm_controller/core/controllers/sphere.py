@@ -32,7 +32,6 @@ hold the cycle to an array form of the same equations (test/core/test_sphere_fas
 from __future__ import annotations
 
 import math
-import operator
 
 import numpy as np
 
@@ -49,21 +48,6 @@ def _dot(a, b):
 def _dot2(a, b):
     """Return the dot product of two 2-vectors."""
     return a[0] * b[0] + a[1] * b[1]
-
-
-def _column_dot(a, b):
-    """Return the dot product of two N-vectors."""
-    return sum(map(operator.mul, a, b))
-
-
-def _products(matrix, vectors):
-    """Return ``[matrix @ v for v in vectors]`` for a matrix given as a list of rows.
-
-    Rows of two or three floats: written out, as for :func:`_dot`.
-    """
-    if len(matrix[0]) == 2:
-        return [[r[0] * v[0] + r[1] * v[1] for r in matrix] for v in vectors]
-    return [[r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in matrix] for v in vectors]
 
 
 def _exp(n, v, dt):
@@ -127,7 +111,10 @@ def _least_violation(lo, hi, base, step):
 
     The candidates are 0, 1 and each moving row's bounds clipped to [0, 1] (the lower
     bounds first, then the upper, rows in order); the first with the smallest worst
-    violation wins, as np.argmin picks it.
+    violation wins, as np.argmin picks it.  The candidates times the rows are one array
+    (a few dozen by a dozen: numpy's per-call cost is less than a loop over them); a
+    row's violation is NaN only where its values are, and is then left out, as the
+    comparisons of floats leave it out.
     """
     lower, upper = [], []
     for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
@@ -135,24 +122,14 @@ def _least_violation(lo, hi, base, step):
             a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
             lower.append(min(max(min(a1, a2), 0.0), 1.0))
             upper.append(min(max(max(a1, a2), 0.0), 1.0))
-    rows = list(zip(lo, hi, base, step))
-    best, best_violation = 0.0, math.inf
-    for cand in [0.0, 1.0] + lower + upper:
-        # the worst of every row's two violations; a candidate no better than the best
-        # so far is given up as soon as that shows
-        violation = -math.inf
-        for l_i, h_i, b_i, s_i in rows:
-            value = b_i + cand * s_i
-            below, above = l_i - value, value - h_i
-            if below > violation:
-                violation = below
-            if above > violation:
-                violation = above
-            if violation >= best_violation:
-                break
-        if violation < best_violation:
-            best, best_violation = cand, violation
-    return float(best)
+    candidates = np.array([0.0, 1.0] + lower + upper)
+    value = np.array(base, dtype=float) + candidates[:, None] * np.array(step, dtype=float)
+    violation = np.fmax.reduce(np.fmax(np.array(lo, dtype=float) - value,
+                                       value - np.array(hi, dtype=float)),
+                               axis=1, initial=-math.inf)
+    best = int(np.argmin(violation))
+    # no candidate better than an infinite violation: the first, 0
+    return float(candidates[best]) if violation[best] < math.inf else 0.0
 
 
 def _nearest_within(value, gains, lo, hi):
@@ -213,17 +190,16 @@ REPLANS = 4
 MIN_WINDOW = 0.05
 
 
-def _least_squares(a0, a1, b):
-    """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1.
+def _least_squares(m00, m01, m11, r0, r1):
+    """Return the x (2,) minimising |a x - b| for a (M, 2), from its normal equations.
 
+    ``m00, m01, m11`` are the products of a's columns, ``r0, r1`` those of each with b.
     Zero if the columns are degenerate.
     """
-    m00, m01, m11 = _column_dot(a0, a0), _column_dot(a0, a1), _column_dot(a1, a1)
-    r0, r1 = _column_dot(a0, b), _column_dot(a1, b)
     det = m00 * m11 - m01 * m01
     if abs(det) <= 1e-12 * max(1.0, m00 * m11):
-        return [0.0, 0.0]
-    return [(m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det]
+        return 0.0, 0.0
+    return (m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det
 
 
 def _hermite_weights(s, dt):
@@ -291,6 +267,8 @@ class SphereController(FastPathMixin, Controller):
         self._steer_accel_limit, self._drive_accel_limit = self.s_acc, self.d_acc
         self._s_scale = self._d_scale = 1.0     # the acceleration windows' narrowing
         self._k_xy = [(x / self._d_max, y / self._d_max) for x, y in zip(self._xs, self._ys)]
+        self._turn = self.gains.turn_share * self.d_acc    # drive rate change for turning
+        self._cos_replan = math.cos(2e-3)   # a prediction this far off is planned again
 
     # ------------------------------------------------------------------ state
     n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
@@ -361,38 +339,6 @@ class SphereController(FastPathMixin, Controller):
         ux = [n0 - n2 * y / d_max for y in self._ys]
         uy = [n1 + n2 * x / d_max for x in self._xs]
         return ux, uy
-
-    def _wheel_terms(self, n, with_w=True):
-        """Return (ux, uy, Q, W) at n (lists; Q and W flat, row by row).
-
-        ``(ux, uy)`` (N,) are the axis velocities per unit rho; ``Q`` (N, 3) maps an ICM
-        velocity to steering rates (eq 10 on the sphere); ``W`` (N, 3) maps it to the rate
-        of change of |u_i|, the wheel speed per unit rho (eq 12's geometric part).  W is
-        None unless ``with_w``.
-        """
-        ux, uy = self._axis_velocities(n)
-        norm2 = [u * u + v * v for u, v in zip(ux, uy)]
-        if 0.0 in norm2:
-            # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
-            # inf/nan where Python floats would raise
-            with np.errstate(divide='ignore', invalid='ignore'):
-                return self._wheel_matrices(ux, uy, [np.float64(x) for x in norm2], with_w,
-                                            np.sqrt)
-        return self._wheel_matrices(ux, uy, norm2, with_w, math.sqrt)
-
-    def _wheel_matrices(self, ux, uy, norm2, with_w, sqrt):
-        """Return :meth:`_wheel_terms` from the axis velocities and their squared norms."""
-        d_max = self._d_max
-        q = []
-        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
-            q += (-v / m2, u / m2, (u * x + v * y) / (d_max * m2))
-        if not with_w:
-            return ux, uy, q, None
-        w = []
-        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
-            m = sqrt(m2)
-            w += (u / m, v / m, (v * x - u * y) / (d_max * m))
-        return ux, uy, q, w
 
     def _steer_angles(self, ux, uy, speed):
         """Return the steering angles nearest the plan's current ones, and the drive signs.
@@ -508,13 +454,16 @@ class SphereController(FastPathMixin, Controller):
         # predicted with the present velocity (a predictor extrapolating the last change
         # would leave the field's attraction an undamped mode at k_att dt = 0.5)
         n_pred = _exp(n, n_dot, dt)
-        plan = self._plan(n_pred, n_dot, rho_t, n_t)
-        n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, plan[1])], dt)
+        windows = self._windows()
+        icm = self._plan_icm(n_pred, n_dot, rho_t, n_t, windows)
+        n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, icm[1])], dt)
         start = (n_pred, n_dot)
-        if _dot(n_true, n_pred) < math.cos(2e-3):
-            # the field was asked at the wrong place: ask it where the ICM will be
-            start = (n_true, plan[1])
-            plan = self._plan(n_true, plan[1], rho_t, n_t)
+        if _dot(n_true, n_pred) < self._cos_replan:
+            # the field was asked at the wrong place: ask it where the ICM will be (rho
+            # is planned once, after the ICM's step that is kept)
+            start = (n_true, icm[1])
+            icm = self._plan_icm(n_true, icm[1], rho_t, n_t, windows)
+        plan = self._plan_rho(icm, windows)
         if not self._exact:
             self._emit(*plan)
             return
@@ -553,39 +502,70 @@ class SphereController(FastPathMixin, Controller):
         """
         e1, e2 = _basis(n)
         basis_rows = [[e1[0], e2[0]], [e1[1], e2[1]], [e1[2], e2[2]]]
-        ux, uy, q, w = self._wheel_terms(n, with_gb)
-        if type(q[0]) is not float:
-            # on a steering axis: numpy scalars carry the IEEE inf/nan (see _wheel_terms)
+        ux, uy = self._axis_velocities(n)
+        norm2 = [u * u + v * v for u, v in zip(ux, uy)]
+        if 0.0 in norm2:
+            # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
+            # inf/nan where Python floats would raise
             with np.errstate(divide='ignore', invalid='ignore'):
-                return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
-        return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
+                return self._tangent_terms(n, e1, e2, basis_rows, ux, uy,
+                                           [np.float64(x) for x in norm2], with_gb, np.sqrt)
+        return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, norm2, with_gb, math.sqrt)
 
-    def _tangent_terms(self, n, e1, e2, basis_rows, ux, uy, q, w):
-        """Return :meth:`_geometry` from the tangent basis and the wheel terms."""
-        speed = [math.sqrt(u * u + v * v) for u, v in zip(ux, uy)]
-        psi, sign = self._steer_angles(ux, uy, speed)
+    def _tangent_terms(self, n, e1, e2, basis_rows, ux, uy, norm2, with_gb, sqrt):
+        """Return :meth:`_geometry` from the tangent basis and the axis velocities.
+
+        Per wheel, ``Q`` (a row of 3) maps an ICM velocity to its steering rate (eq 10 on
+        the sphere) and ``W`` (a row of 3) to the rate of change of |u_i|, the wheel speed
+        per unit rho (eq 12's geometric part); both are taken times the basis at once.
+        """
         d_max, r, d_w = self._d_max, self._r, self._d_w
-        omega = d_w * n[2] / d_max
-        g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
         a0, a1, a2 = e1
         b0, b1, b2 = e2
-        # steer rates per tangent coordinates: Q times the basis, row by row
-        qb = [[q[i] * a0 + q[i + 1] * a1 + q[i + 2] * a2,
-               q[i] * b0 + q[i + 1] * b1 + q[i + 2] * b2] for i in range(0, len(q), 3)]
-        if w is None:
+        qb, speed, wb = [], [], []
+        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
+            q0, q1, q2 = -v / m2, u / m2, (u * x + v * y) / (d_max * m2)
+            qb.append([q0 * a0 + q1 * a1 + q2 * a2, q0 * b0 + q1 * b1 + q2 * b2])
+            m = sqrt(m2)
+            speed.append(m)
+            if with_gb:
+                w0, w1, w2 = u / m, v / m, (v * x - u * y) / (d_max * m)
+                wb.append((w0 * a0 + w1 * a1 + w2 * a2, w0 * b0 + w1 * b1 + w2 * b2))
+        if sqrt is not math.sqrt:
+            speed = [math.sqrt(x) for x in norm2]      # the axis speeds as floats
+        psi, sign = self._steer_angles(ux, uy, speed)
+        omega = d_w * n[2] / d_max
+        g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
+        if not with_gb:
             return qb, (e1, e2), basis_rows, psi, g, None
         # the drive-rate change per unit rho and ICM velocity: (sign W) times the basis,
         # less the wheel offset's share of the rotation
         c0, c1 = d_w / d_max * a2, d_w / d_max * b2
-        gb = [[(s * (w[j] * a0 + w[j + 1] * a1 + w[j + 2] * a2) - c0) / r,
-               (s * (w[j] * b0 + w[j + 1] * b1 + w[j + 2] * b2) - c1) / r]
-              for s, j in zip(sign, range(0, len(w), 3))]
+        gb = [[(s * wa - c0) / r, (s * wb_ - c1) / r] for s, (wa, wb_) in zip(sign, wb)]
         return qb, (e1, e2), basis_rows, psi, g, gb
 
     def _trapezoid_rates(self, psi_new):
         """Return the end rates of constant-acceleration segments from psi to psi_new."""
         dt = self.dt
         return [2.0 * (p - q) / dt - w for p, q, w in zip(psi_new, self._psi, self._w_s)]
+
+    def _windows(self) -> tuple:
+        """Return the rate windows the plans of this cycle are made within (lists).
+
+        ``(s_lo, s_hi, d_lo, d_hi, lo, hi, s_lo_x, s_hi_x, d_lo_x, d_hi_x)``: one cycle of
+        acceleration round the steering and the drive rates within their limits, the
+        rows of the ICM step's linearised problem (steering, drive, turn), and the
+        steering and drive windows widened by 1e-12 for the exact check.  They depend on
+        the wheel state at the cycle's start and the windows' narrowing only.
+        """
+        dt = self.dt
+        s_lo, s_hi = _rate_window(self._w_s, self._s_scale * self.s_acc * dt, self.s_max)
+        d_lo, d_hi = _rate_window(self._w_d, self._d_scale * self.d_acc * dt, self.d_max_rate)
+        count, turn = len(s_lo), self._turn
+        return (s_lo, s_hi, d_lo, d_hi,
+                s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
+                [x - 1e-12 for x in s_lo], [x + 1e-12 for x in s_hi],
+                [x - 1e-12 for x in d_lo], [x + 1e-12 for x in d_hi])
 
     def _plan(self, n_pred, y_pred, rho_t, n_t):
         """Choose the next ICM and rho within every wheel limit.
@@ -595,77 +575,121 @@ class SphereController(FastPathMixin, Controller):
         ICM's velocity at the end ``y_pred + (2 / dt) z``.  The largest step from "keep the
         wheels' rates" towards "what the field asks" within the linearised limits is
         taken, then checked exactly at the new ICM and shortened if the linearisation
-        was optimistic.  Vectors in and out are lists of floats.
+        was optimistic (:meth:`_plan_icm`); then rho (:meth:`_plan_rho`).  Vectors in and
+        out are lists of floats.
+        """
+        windows = self._windows()
+        return self._plan_rho(self._plan_icm(n_pred, y_pred, rho_t, n_t, windows), windows)
+
+    def _plan_icm(self, n_pred, y_pred, rho_t, n_t, windows):
+        """Do the first part of :meth:`_plan`: the ICM's displacement, rho held.
+
+        Returns what the second part takes: ``(n_next, n_dot_new, rho_t, y_d, psi_geo,
+        g_n, w_s_new, base_d)``, with rho_t lowered so that the field's ICM speed fits the
+        drives, ``y_d`` the field's velocity in the tangent basis and ``base_d`` the
+        drive rates at the new ICM with rho held.
         """
         dt = self.dt
         h = self.h
-        w_s, w_d = self._w_s, self._w_d
+        rho = self.rho
         qb, (e1, e2), basis_rows, psi_pred, g, gb = self._geometry(n_pred)
-        turn = self.gains.turn_share * self.d_acc
         v_field = self._field(n_pred, n_t)
         y_d = [_dot(e1, v_field), _dot(e2, v_field)]     # basis.T @ v: plain sums
-        if self.rho * rho_t < 0.0:
+        if rho * rho_t < 0.0:
             # a drive reversal: rho passes through zero first and the ICM waits, so that
             # the wheels do not steer while the base barely moves (where a few mm/s of slip
             # would swing the measured direction of motion about)
             y_d = [0.0, 0.0]
+        yd0, yd1 = y_d
         k = 2.0 / dt
-        a = [[k * x, k * y] for x, y in qb]                # steer rates per displacement
-        yb_pred = [_dot(e1, y_pred), _dot(e2, y_pred)]
+        yb0, yb1 = _dot(e1, y_pred), _dot(e2, y_pred)
         c = self._blend
-        qy, = _products(qb, [yb_pred])
-        w_0 = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_pred), qy)]
-        a0, a1 = zip(*a)
-        z_0 = _least_squares(a0, a1, [x - y for x, y in zip(w_s, w_0)])  # keep the rates
-        # the field's velocity at the end
-        z_d = [0.5 * dt * (yd - yb) for yd, yb in zip(y_d, yb_pred)]
-        dz = [z_d[0] - z_0[0], z_d[1] - z_0[1]]
-        g_yd, g_base, g_step = _products(gb, [y_d, [yb_pred[0] + k * z_0[0],
-                                                    yb_pred[1] + k * z_0[1]],
-                                              [k * dz[0], k * dz[1]]])
+        keep = 1.0 - c
+        # per wheel: the steer rates per displacement (k Q, a row of 2), the rates w_0 the
+        # present ICM velocity lands with (trapezoid and ICM rates blended), and the
+        # normal equations of "keep the rates" (sums over the wheels in their order)
+        a, w_0 = [], []
+        m00 = m01 = m11 = r0 = r1 = 0.0
+        for (q0, q1), p_new, p, w in zip(qb, psi_pred, self._psi, self._w_s):
+            a0, a1 = k * q0, k * q1
+            w0 = keep * (2.0 * (p_new - p) / dt - w) + c * (q0 * yb0 + q1 * yb1)
+            a.append((a0, a1))
+            w_0.append(w0)
+            e = w - w0
+            m00 += a0 * a0
+            m01 += a0 * a1
+            m11 += a1 * a1
+            r0 += a0 * e
+            r1 += a1 * e
+        z00, z01 = _least_squares(m00, m01, m11, r0, r1)       # keep the rates
+        # towards the field's velocity at the end
+        dz0 = 0.5 * dt * (yd0 - yb0) - z00
+        dz1 = 0.5 * dt * (yd1 - yb1) - z01
+        gbase0, gbase1 = yb0 + k * z00, yb1 + k * z01
+        gstep0, gstep1 = k * dz0, k * dz1
+        # the rows of the linearised problem: steering rates, drive rates, turn
+        need, base_s, step_s, base_d, step_d, base_t, step_t = [], [], [], [], [], [], []
+        for (a0, a1), w0, (gb0, gb1), gi in zip(a, w_0, gb, g):
+            need.append(abs(gb0 * yd0 + gb1 * yd1))
+            bs = w0 + (a0 * z00 + a1 * z01)
+            st = a0 * dz0 + a1 * dz1
+            base_s.append(bs)
+            step_s.append(st)
+            base_d.append(rho * gi + h * bs)
+            step_d.append(h * st)
+            base_t.append(rho * (gb0 * gbase0 + gb1 * gbase1))
+            step_t.append(rho * (gb0 * gstep0 + gb1 * gstep1))
         # slow down to turn: the rho at which the field's ICM speed fits the drives
-        need = max(abs(x) for x in g_yd)
+        need = max(need)
+        turn = self._turn
         if need * abs(rho_t) > turn:
             rho_t = math.copysign(turn / need, rho_t)
-        s_lo, s_hi = _rate_window(w_s, self._s_scale * self.s_acc * dt, self.s_max)
-        d_lo, d_hi = _rate_window(w_d, self._d_scale * self.d_acc * dt, self.d_max_rate)
-        rho = self.rho
-        # 1. the ICM displacement, rho held
-        a_z0, step_s = _products(a, [z_0, dz])
-        base_s = [x + y for x, y in zip(w_0, a_z0)]
-        count = len(w_s)
-        lam, ok = _largest_step(
-            s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
-            base_s + [rho * x + h * y for x, y in zip(g, base_s)] + [rho * x for x in g_base],
-            step_s + [h * x for x in step_s] + [rho * x for x in g_step])
+        _, _, _, _, lo, hi, s_lo_x, s_hi_x, d_lo_x, d_hi_x = windows
+        lam, ok = _largest_step(lo, hi, base_s + base_d + base_t, step_s + step_d + step_t)
         if not ok:
             self.infeasible_cycles += 1
         # exactly at the new ICM: shorten the step until the true rates fit
-        exact_lo = [x - 1e-12 for x in s_lo + d_lo]
-        exact_hi = [x + 1e-12 for x in s_hi + d_hi]
+        psi, w_s = self._psi, self._w_s
         for _ in range(8):
-            z = [z_0[0] + lam * dz[0], z_0[1] + lam * dz[1]]
-            step_3d, n_dot_new = _products(basis_rows, [z, [yb_pred[0] + k * z[0],
-                                                            yb_pred[1] + k * z[1]]])
-            n_next = _exp(n_pred, step_3d, 1.0)
+            z0, z1 = z00 + lam * dz0, z01 + lam * dz1
+            v0, v1 = yb0 + k * z0, yb1 + k * z1
+            n_next = _exp(n_pred, [x * z0 + y * z1 for x, y in basis_rows], 1.0)
+            n_dot_new = [x * v0 + y * v1 for x, y in basis_rows]
             qb_n, (e1_n, e2_n), _, psi_geo, g_n, _ = self._geometry(n_next, False)
             radial = _dot(n_dot_new, n_next)
             n_dot_new = [x - radial * y for x, y in zip(n_dot_new, n_next)]  # tangent
-            qn, = _products(qb_n, [[_dot(e1_n, n_dot_new), _dot(e2_n, n_dot_new)]])
-            w_s_new = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_geo), qn)]
-            base_d = [rho * x + h * y for x, y in zip(g_n, w_s_new)]
-            rates = w_s_new + base_d
-            if (all(r >= b for r, b in zip(rates, exact_lo))
-                    and all(r <= b for r, b in zip(rates, exact_hi))
-                    and (not self._exact or (self._steer_path_fits(n_next, n_dot_new)
+            t0, t1 = _dot(e1_n, n_dot_new), _dot(e2_n, n_dot_new)
+            w_s_new, base_d = [], []
+            fits = True
+            for (q0, q1), p_new, p, w, gi, s_l, s_h, d_l, d_h in zip(
+                    qb_n, psi_geo, psi, w_s, g_n, s_lo_x, s_hi_x, d_lo_x, d_hi_x):
+                ws = keep * (2.0 * (p_new - p) / dt - w) + c * (q0 * t0 + q1 * t1)
+                bd = rho * gi + h * ws
+                w_s_new.append(ws)
+                base_d.append(bd)
+                if not (ws >= s_l and ws <= s_h and bd >= d_l and bd <= d_h):
+                    fits = False
+            if fits and (not self._exact or (self._steer_path_fits(n_next, n_dot_new)
                                              and self._drive_path_fits(n_next, n_dot_new,
-                                                                       psi_geo)))):
+                                                                       psi_geo))):
                 break
             lam *= 0.5
+        return n_next, n_dot_new, rho_t, y_d, psi_geo, g_n, w_s_new, base_d
+
+    def _plan_rho(self, icm, windows):
+        """Do the second part of :meth:`_plan`: rho, the ICM's step (``icm``) taken.
+
+        Returns ``(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)``.
+        """
+        n_next, n_dot_new, rho_t, y_d, psi_geo, g_n, w_s_new, base_d = icm
+        d_lo, d_hi = windows[2], windows[3]
+        dt = self.dt
+        h = self.h
+        rho = self.rho
         if self._exact:
             psi_new = psi_geo        # several points a cycle: the wheels land exactly
         else:
-            psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
+            psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, self._w_s, w_s_new)]
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
