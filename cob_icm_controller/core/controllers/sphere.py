@@ -52,29 +52,29 @@ def _dot2(a, b):
 
 def _exp(n, v, dt):
     """Move from unit vector n along tangent velocity v for dt (the sphere's exponential map)."""
-    speed = math.sqrt(_dot(v, v))
+    v0, v1, v2 = v
+    speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     angle = speed * dt
     if angle < 1e-12:
         return n
     ca, sa = math.cos(angle), math.sin(angle)
-    out = [ca * a + sa * (b / speed) for a, b in zip(n, v)]
-    norm = math.sqrt(_dot(out, out))
-    return [x / norm for x in out]
-
-
-def _cross(a, b):
-    """Return the cross product of two 3-vectors."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    n0, n1, n2 = n
+    o0 = ca * n0 + sa * (v0 / speed)
+    o1 = ca * n1 + sa * (v1 / speed)
+    o2 = ca * n2 + sa * (v2 / speed)
+    norm = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    return [o0 / norm, o1 / norm, o2 / norm]
 
 
 def _basis(n):
     """Return an orthonormal basis ``(e1, e2)`` of the tangent plane at n."""
-    a = (0.0, 0.0, 1.0) if abs(n[2]) < 0.9 else (1.0, 0.0, 0.0)
-    an = _dot(a, n)
-    t = [a[0] - an * n[0], a[1] - an * n[1], a[2] - an * n[2]]
-    norm = math.sqrt(_dot(t, t))
-    e1 = [t[0] / norm, t[1] / norm, t[2] / norm]
-    return e1, _cross(n, e1)
+    n0, n1, n2 = n
+    a0, a1, a2 = (0.0, 0.0, 1.0) if abs(n2) < 0.9 else (1.0, 0.0, 0.0)
+    an = a0 * n0 + a1 * n1 + a2 * n2
+    t0, t1, t2 = a0 - an * n0, a1 - an * n1, a2 - an * n2
+    norm = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    e0, e1, e2 = t0 / norm, t1 / norm, t2 / norm
+    return [e0, e1, e2], [n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0]
 
 
 def _largest_step(lo, hi, base, step, smallest=False):
@@ -111,25 +111,41 @@ def _least_violation(lo, hi, base, step):
 
     The candidates are 0, 1 and each moving row's bounds clipped to [0, 1] (the lower
     bounds first, then the upper, rows in order); the first with the smallest worst
-    violation wins, as np.argmin picks it.  The candidates times the rows are one array
-    (a few dozen by a dozen: numpy's per-call cost is less than a loop over them); a
-    row's violation is NaN only where its values are, and is then left out, as the
-    comparisons of floats leave it out.
+    violation wins, as np.argmin picks it.  A candidate no better than the best so far is
+    given up at the first row that shows it, and the row that last showed it is tried
+    first (the worst violation is a maximum: the order of the rows does not change it).
     """
     lower, upper = [], []
     for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
         if abs(s_i) > 1e-15:
             a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
-            lower.append(min(max(min(a1, a2), 0.0), 1.0))
-            upper.append(min(max(max(a1, a2), 0.0), 1.0))
-    candidates = np.array([0.0, 1.0] + lower + upper)
-    value = np.array(base, dtype=float) + candidates[:, None] * np.array(step, dtype=float)
-    violation = np.fmax.reduce(np.fmax(np.array(lo, dtype=float) - value,
-                                       value - np.array(hi, dtype=float)),
-                               axis=1, initial=-math.inf)
-    best = int(np.argmin(violation))
-    # no candidate better than an infinite violation: the first, 0
-    return float(candidates[best]) if violation[best] < math.inf else 0.0
+            low = a2 if a2 < a1 else a1         # min(a1, a2) and max(a1, a2)
+            high = a2 if a2 > a1 else a1
+            lower.append(1.0 if low > 1.0 else (0.0 if low < 0.0 else low))
+            upper.append(1.0 if high > 1.0 else (0.0 if high < 0.0 else high))
+    rows = list(zip(lo, hi, base, step))
+    best, best_violation = 0.0, math.inf
+    hot_l, hot_h, hot_b, hot_s = rows[0]        # the row tried first for each candidate
+    for cand in [0.0, 1.0] + lower + upper:
+        value = hot_b + cand * hot_s
+        if hot_l - value >= best_violation or value - hot_h >= best_violation:
+            continue
+        # the worst of every row's two violations (as max() has it: NaN left out)
+        violation = -math.inf
+        for row in rows:
+            l_i, h_i, b_i, s_i = row
+            value = b_i + cand * s_i
+            below, above = l_i - value, value - h_i
+            if below > violation:
+                violation = below
+            if above > violation:
+                violation = above
+            if violation >= best_violation:
+                hot_l, hot_h, hot_b, hot_s = row
+                break
+        if violation < best_violation:
+            best, best_violation = cand, violation
+    return float(best)
 
 
 def _nearest_within(value, gains, lo, hi):
@@ -269,6 +285,7 @@ class SphereController(FastPathMixin, Controller):
         self._k_xy = [(x / self._d_max, y / self._d_max) for x, y in zip(self._xs, self._ys)]
         self._turn = self.gains.turn_share * self.d_acc    # drive rate change for turning
         self._cos_replan = math.cos(2e-3)   # a prediction this far off is planned again
+        self._cos_influence = math.cos(self.gains.influence)
 
     # ------------------------------------------------------------------ state
     n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
@@ -351,48 +368,50 @@ class SphereController(FastPathMixin, Controller):
     def _field(self, n, target):
         """Return the ICM velocity (tangent at n) the field asks for."""
         g = self.gains
-        c = max(-1.0, min(1.0, _dot(n, target)))
-        alpha = math.acos(c)
-        v = [0.0, 0.0, 0.0]
-        if alpha > 1e-9:
-            t = [target[0] - c * n[0], target[1] - c * n[1], target[2] - c * n[2]]
-            gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(_dot(t, t))
-            v = [gain * t[0] / norm, gain * t[1] / norm, gain * t[2] / norm]
         n0, n1, n2 = n
-        cos_all = [x * n0 + y * n1 + z * n2 for x, y, z in self._singular_rows]
+        x0, x1, x2 = target
+        c = max(-1.0, min(1.0, n0 * x0 + n1 * x1 + n2 * x2))
+        alpha = math.acos(c)
+        v0 = v1 = v2 = 0.0
+        if alpha > 1e-9:
+            t0, t1, t2 = x0 - c * n0, x1 - c * n1, x2 - c * n2
+            gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+            v0, v1, v2 = gain * t0 / norm, gain * t1 / norm, gain * t2 / norm
+        rows = self._singular_rows
+        cos_all = [x * n0 + y * n1 + z * n2 for x, y, z in rows]
         closest = math.acos(max(-1.0, min(1.0, max(cos_all))))
-        speed = math.sqrt(_dot(v, v))
+        speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         cap = g.k_near * closest
         if speed > cap:
             f = cap / speed
-            v = [v[0] * f, v[1] * f, v[2] * f]
-        cos_influence = math.cos(g.influence)
+            v0, v1, v2 = v0 * f, v1 * f, v2 * f
+        cos_influence, influence, clearance = self._cos_influence, g.influence, g.clearance
         for j, cs in enumerate(cos_all):
             if not cs > cos_influence:
                 continue
-            s = self._singular_rows[j]
+            s0, s1, s2 = rows[j]
             cs = min(1.0, cs)
             delta = math.acos(cs)
-            d = [s[0] - cs * n[0], s[1] - cs * n[1], s[2] - cs * n[2]]
-            norm = math.sqrt(_dot(d, d))
+            d0, d1, d2 = s0 - cs * n0, s1 - cs * n1, s2 - cs * n2
+            norm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             if norm < 1e-12:
                 continue
-            d = [d[0] / norm, d[1] / norm, d[2] / norm]
-            w = min(1.0, (g.influence - delta) / (g.influence - g.clearance))
-            approach = _dot(v, d)
+            d0, d1, d2 = d0 / norm, d1 / norm, d2 / norm
+            w = min(1.0, (influence - delta) / (influence - clearance))
+            approach = v0 * d0 + v1 * d1 + v2 * d2
             if approach > 0.0:
                 f = w * approach
-                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
+                v0, v1, v2 = v0 - f * d0, v1 - f * d1, v2 - f * d2
                 # a target beyond the obstacle is reached round its side, not never
-                target_delta = math.acos(max(-1.0, min(1.0, _dot(target, s))))
-                if target_delta > g.clearance:
-                    side = _cross(n, d)
-                    f = f * (1.0 if _dot(v, side) >= 0.0 else -1.0)
-                    v = [v[0] + f * side[0], v[1] + f * side[1], v[2] + f * side[2]]
-            if delta < g.clearance:
-                f = g.push * (g.clearance - delta)
-                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
-        return v
+                target_delta = math.acos(max(-1.0, min(1.0, x0 * s0 + x1 * s1 + x2 * s2)))
+                if target_delta > clearance:
+                    side0, side1, side2 = n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0
+                    f = f * (1.0 if v0 * side0 + v1 * side1 + v2 * side2 >= 0.0 else -1.0)
+                    v0, v1, v2 = v0 + f * side0, v1 + f * side1, v2 + f * side2
+            if delta < clearance:
+                f = g.push * (clearance - delta)
+                v0, v1, v2 = v0 - f * d0, v1 - f * d1, v2 - f * d2
+        return [v0, v1, v2]
 
     def _choose_target(self, rho_t, n_t):
         """Return the signed (rho, n) of the target or its antipode: the one that steers less.
@@ -501,30 +520,34 @@ class SphereController(FastPathMixin, Controller):
         change per unit rho and ICM velocity (None unless ``with_gb``).  Lists of floats.
         """
         e1, e2 = _basis(n)
-        basis_rows = [[e1[0], e2[0]], [e1[1], e2[1]], [e1[2], e2[2]]]
-        ux, uy = self._axis_velocities(n)
-        norm2 = [u * u + v * v for u, v in zip(ux, uy)]
-        if 0.0 in norm2:
+        try:
+            return self._tangent_terms(n, e1, e2, with_gb, 1.0, math.sqrt)
+        except ZeroDivisionError:
             # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
-            # inf/nan where Python floats would raise
+            # inf/nan where Python floats raise
             with np.errstate(divide='ignore', invalid='ignore'):
-                return self._tangent_terms(n, e1, e2, basis_rows, ux, uy,
-                                           [np.float64(x) for x in norm2], with_gb, np.sqrt)
-        return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, norm2, with_gb, math.sqrt)
+                return self._tangent_terms(n, e1, e2, with_gb, np.float64(1.0), np.sqrt)
 
-    def _tangent_terms(self, n, e1, e2, basis_rows, ux, uy, norm2, with_gb, sqrt):
-        """Return :meth:`_geometry` from the tangent basis and the axis velocities.
+    def _tangent_terms(self, n, e1, e2, with_gb, one, sqrt):
+        """Return :meth:`_geometry` from the tangent basis, in the number type of ``one``.
 
-        Per wheel, ``Q`` (a row of 3) maps an ICM velocity to its steering rate (eq 10 on
-        the sphere) and ``W`` (a row of 3) to the rate of change of |u_i|, the wheel speed
-        per unit rho (eq 12's geometric part); both are taken times the basis at once.
+        Per wheel, ``(u, v)`` is the axis velocity per unit rho, ``Q`` (a row of 3) maps an
+        ICM velocity to its steering rate (eq 10 on the sphere) and ``W`` (a row of 3) to
+        the rate of change of |u_i|, the wheel speed per unit rho (eq 12's geometric
+        part); both are taken times the basis at once.
         """
         d_max, r, d_w = self._d_max, self._r, self._d_w
+        n0, n1, n2 = n
         a0, a1, a2 = e1
         b0, b1, b2 = e2
-        qb, speed, wb = [], [], []
-        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
+        ux, uy, qb, speed, wb = [], [], [], [], []
+        for x, y in zip(self._xs, self._ys):
+            u = n0 - n2 * y / d_max
+            v = n1 + n2 * x / d_max
+            m2 = (u * u + v * v) * one
             q0, q1, q2 = -v / m2, u / m2, (u * x + v * y) / (d_max * m2)
+            ux.append(u)
+            uy.append(v)
             qb.append([q0 * a0 + q1 * a1 + q2 * a2, q0 * b0 + q1 * b1 + q2 * b2])
             m = sqrt(m2)
             speed.append(m)
@@ -532,16 +555,20 @@ class SphereController(FastPathMixin, Controller):
                 w0, w1, w2 = u / m, v / m, (v * x - u * y) / (d_max * m)
                 wb.append((w0 * a0 + w1 * a1 + w2 * a2, w0 * b0 + w1 * b1 + w2 * b2))
         if sqrt is not math.sqrt:
-            speed = [math.sqrt(x) for x in norm2]      # the axis speeds as floats
-        psi, sign = self._steer_angles(ux, uy, speed)
+            speed = [float(x) for x in speed]      # the axis speeds as floats
+        psi, sign = self.model.steer_angles_lists(ux, uy, self._psi, speed)
         omega = d_w * n[2] / d_max
-        g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
+        basis_rows = [[a0, b0], [a1, b1], [a2, b2]]
         if not with_gb:
+            g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
             return qb, (e1, e2), basis_rows, psi, g, None
         # the drive-rate change per unit rho and ICM velocity: (sign W) times the basis,
         # less the wheel offset's share of the rotation
         c0, c1 = d_w / d_max * a2, d_w / d_max * b2
-        gb = [[(s * wa - c0) / r, (s * wb_ - c1) / r] for s, (wa, wb_) in zip(sign, wb)]
+        g, gb = [], []
+        for s, sp, (wa, wb_) in zip(sign, speed, wb):
+            g.append((s * sp - omega) / r)
+            gb.append([(s * wa - c0) / r, (s * wb_ - c1) / r])
         return qb, (e1, e2), basis_rows, psi, g, gb
 
     def _trapezoid_rates(self, psi_new):
@@ -593,8 +620,9 @@ class SphereController(FastPathMixin, Controller):
         h = self.h
         rho = self.rho
         qb, (e1, e2), basis_rows, psi_pred, g, gb = self._geometry(n_pred)
-        v_field = self._field(n_pred, n_t)
-        y_d = [_dot(e1, v_field), _dot(e2, v_field)]     # basis.T @ v: plain sums
+        f0, f1, f2 = self._field(n_pred, n_t)
+        y_d = [e1[0] * f0 + e1[1] * f1 + e1[2] * f2,     # basis.T @ v: plain sums
+               e2[0] * f0 + e2[1] * f1 + e2[2] * f2]
         if rho * rho_t < 0.0:
             # a drive reversal: rho passes through zero first and the ICM waits, so that
             # the wheels do not steer while the base barely moves (where a few mm/s of slip
@@ -602,7 +630,9 @@ class SphereController(FastPathMixin, Controller):
             y_d = [0.0, 0.0]
         yd0, yd1 = y_d
         k = 2.0 / dt
-        yb0, yb1 = _dot(e1, y_pred), _dot(e2, y_pred)
+        f0, f1, f2 = y_pred
+        yb0 = e1[0] * f0 + e1[1] * f1 + e1[2] * f2
+        yb1 = e2[0] * f0 + e2[1] * f1 + e2[2] * f2
         c = self._blend
         keep = 1.0 - c
         # per wheel: the steer rates per displacement (k Q, a row of 2), the rates w_0 the
@@ -654,11 +684,15 @@ class SphereController(FastPathMixin, Controller):
             z0, z1 = z00 + lam * dz0, z01 + lam * dz1
             v0, v1 = yb0 + k * z0, yb1 + k * z1
             n_next = _exp(n_pred, [x * z0 + y * z1 for x, y in basis_rows], 1.0)
-            n_dot_new = [x * v0 + y * v1 for x, y in basis_rows]
             qb_n, (e1_n, e2_n), _, psi_geo, g_n, _ = self._geometry(n_next, False)
-            radial = _dot(n_dot_new, n_next)
-            n_dot_new = [x - radial * y for x, y in zip(n_dot_new, n_next)]  # tangent
-            t0, t1 = _dot(e1_n, n_dot_new), _dot(e2_n, n_dot_new)
+            (x0, y0), (x1, y1), (x2, y2) = basis_rows
+            f0, f1, f2 = x0 * v0 + y0 * v1, x1 * v0 + y1 * v1, x2 * v0 + y2 * v1
+            m0, m1, m2 = n_next
+            radial = f0 * m0 + f1 * m1 + f2 * m2
+            f0, f1, f2 = f0 - radial * m0, f1 - radial * m1, f2 - radial * m2     # tangent
+            n_dot_new = [f0, f1, f2]
+            t0 = e1_n[0] * f0 + e1_n[1] * f1 + e1_n[2] * f2
+            t1 = e2_n[0] * f0 + e2_n[1] * f1 + e2_n[2] * f2
             w_s_new, base_d = [], []
             fits = True
             for (q0, q1), p_new, p, w, gi, s_l, s_h, d_l, d_h in zip(
