@@ -165,28 +165,40 @@ def _nearest_within(value, gains, lo, hi):
 
 
 def _rate_window(rates, step, limit):
-    """Return the bounds (lo, hi) of rates one step of change from ``rates``, within limit.
+    """Return the bounds of rates one step of change from ``rates``, within limit.
 
-    ``np.maximum(-limit, rates - step)`` and ``np.minimum(limit, rates + step)``.
+    ``(lo, hi, lo - 1e-12, hi + 1e-12)`` with ``lo = np.maximum(-limit, rates - step)`` and
+    ``hi = np.minimum(limit, rates + step)``, as lists.
     """
-    lo, hi = [], []
+    lo, hi, lo_x, hi_x = [], [], [], []
     for x in rates:
         a, b = x - step, x + step
-        lo.append(a if a > -limit else -limit)
-        hi.append(b if b < limit else limit)
-    return lo, hi
+        a = a if a > -limit else -limit
+        b = b if b < limit else limit
+        lo.append(a)
+        hi.append(b)
+        lo_x.append(a - 1e-12)
+        hi_x.append(b + 1e-12)
+    return lo, hi, lo_x, hi_x
 
 
 def _clip_window(values, rates, step, limit):
-    """Return ``np.clip(np.clip(values, rates - step, rates + step), -limit, limit)``."""
+    """Return ``np.clip(np.clip(values, rates - step, rates + step), -limit, limit)``.
+
+    And whether that moved a value by more than 1e-9.
+    """
     out = []
-    for x, w in zip(values, rates):
+    moved = False
+    for value, w in zip(values, rates):
         a, b = w - step, w + step
-        x = a if x < a else x
+        x = a if value < a else value
         x = b if x > b else x
         x = -limit if x < -limit else x
-        out.append(limit if x > limit else x)
-    return out
+        x = limit if x > limit else x
+        out.append(x)
+        if abs(x - value) > 1e-9:
+            moved = True
+    return out, moved
 
 
 #: each segment's end rates are this blend of "land on the new ICM's steering angles
@@ -586,13 +598,14 @@ class SphereController(FastPathMixin, Controller):
         the wheel state at the cycle's start and the windows' narrowing only.
         """
         dt = self.dt
-        s_lo, s_hi = _rate_window(self._w_s, self._s_scale * self.s_acc * dt, self.s_max)
-        d_lo, d_hi = _rate_window(self._w_d, self._d_scale * self.d_acc * dt, self.d_max_rate)
+        s_lo, s_hi, s_lo_x, s_hi_x = _rate_window(self._w_s, self._s_scale * self.s_acc * dt,
+                                                  self.s_max)
+        d_lo, d_hi, d_lo_x, d_hi_x = _rate_window(self._w_d, self._d_scale * self.d_acc * dt,
+                                                  self.d_max_rate)
         count, turn = len(s_lo), self._turn
         return (s_lo, s_hi, d_lo, d_hi,
                 s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
-                [x - 1e-12 for x in s_lo], [x + 1e-12 for x in s_hi],
-                [x - 1e-12 for x in d_lo], [x + 1e-12 for x in d_hi])
+                s_lo_x, s_hi_x, d_lo_x, d_hi_x)
 
     def _plan(self, n_pred, y_pred, rho_t, n_t):
         """Choose the next ICM and rho within every wheel limit.
@@ -731,8 +744,14 @@ class SphereController(FastPathMixin, Controller):
         room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
         # the room is kept as far as one cycle's drive accelerations reach: a drive
         # beyond it (the room shrinks as the field turns) comes back at the limit
-        room_lo = [max(x, min(-room, y)) for x, y in zip(d_lo, d_hi)]
-        room_hi = [min(y, max(room, x)) for x, y in zip(d_lo, d_hi)]
+        # (max(lo, min(-room, hi)) and min(hi, max(room, lo)), written out)
+        room_lo, room_hi = [], []
+        nroom = -room
+        for x, y in zip(d_lo, d_hi):
+            m = y if y < nroom else nroom
+            room_lo.append(m if m > x else x)
+            m = x if x > room else room
+            room_hi.append(m if m < y else y)
         towards_target = [(rho_t - rho) * x for x in g_n]
         lam, ok = _largest_step(room_lo, room_hi, base_d, towards_target)
         if ok:
@@ -993,11 +1012,9 @@ class SphereController(FastPathMixin, Controller):
         dt = self.dt
         s_acc, s_max = c.max_steer_accel * dt, c.max_steer_rate
         d_acc, d_max = c.max_drive_accel * dt, c.max_drive_rate
-        s = _clip_window(w_s_new, self._w_s, s_acc, s_max)
-        d = _clip_window(w_d_new, self._w_d, d_acc, d_max)
-        clipped = (any(abs(x - y) > 1e-9 for x, y in zip(s, w_s_new))
-                   or any(abs(x - y) > 1e-9 for x, y in zip(d, w_d_new)))
-        return s, d, clipped
+        s, s_moved = _clip_window(w_s_new, self._w_s, s_acc, s_max)
+        d, d_moved = _clip_window(w_d_new, self._w_d, d_acc, d_max)
+        return s, d, s_moved or d_moved
 
     # -------------------------------------------------------------- alignment
     def _align_step(self) -> None:
