@@ -223,7 +223,10 @@ class WheelModulePlant:
         the same arithmetic per motor and step.
         """
         t = self.time
-        end = t + duration
+        # a Python float: a numpy scalar (a duration computed from an array) would make
+        # the time and then every motor state numpy scalars, the same values at several
+        # times the cost per operation
+        end = t + float(duration)
         step = self.config.step
         timeout = self.config.command_timeout
         last_command = self._last_command_time

@@ -461,8 +461,7 @@ class SphereController(FastPathMixin, Controller):
         if self.aligning:
             self._align_step()
             return
-        rho_t, phi_t, theta_t = (float(x) for x in self.limited_target(target))
-        key = (rho_t, phi_t, theta_t)
+        rho_t, phi_t, theta_t = key = tuple(self.limited_target(target).tolist())
         if key != self._choice_key:          # decide once per target: no chattering
             ct = math.cos(theta_t)
             n_t = [ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)]
@@ -487,9 +486,11 @@ class SphereController(FastPathMixin, Controller):
         n_pred = _exp(n, n_dot, dt)
         windows = self._windows()
         icm = self._plan_icm(n_pred, n_dot, rho_t, n_t, windows)
-        n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, icm[1])], dt)
+        (a0, a1, a2), (b0, b1, b2) = n_dot, icm[1]
+        t0, t1, t2 = _exp(n, [0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)], dt)
+        n_true = [t0, t1, t2]
         start = (n_pred, n_dot)
-        if _dot(n_true, n_pred) < self._cos_replan:
+        if t0 * n_pred[0] + t1 * n_pred[1] + t2 * n_pred[2] < self._cos_replan:
             # the field was asked at the wrong place: ask it where the ICM will be (rho
             # is planned once, after the ICM's step that is kept)
             start = (n_true, icm[1])
