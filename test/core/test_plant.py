@@ -59,6 +59,21 @@ def test_reference_within_limits_is_followed_exactly():
     assert_allclose(state.drive_rate, 1.0, atol=1e-12)
 
 
+def test_a_numpy_duration_leaves_the_states_python_floats():
+    # a duration computed from an array (a numpy scalar) integrates to the same values,
+    # and the time and the motor states stay Python floats
+    plants = [WheelModulePlant(BASE, PlantConfig()) for _ in range(2)]
+    z = np.zeros(4)
+    for plant in plants:
+        plant.command(WheelCommand(z, z, np.full(4, 50.0), z, z, np.full(4, 10.0)))
+    plants[0].advance_values(0.013)
+    plants[1].advance_values(np.float64(0.013))
+    assert plants[0].advance_values(0.037) == plants[1].advance_values(0.037)
+    assert type(plants[1].time) is float
+    angle, rate, drive_angle, drive_rate = plants[1].advance_values(0.05)
+    assert {type(v) for v in angle + rate + drive_angle + drive_rate} == {float}
+
+
 def test_command_takes_effect_after_the_delay():
     plant = WheelModulePlant(BASE, PlantConfig(delay=0.01, step=0.001))
     plant.command(_cmd(np.zeros(4), np.zeros(4), np.full(4, 5.0)))

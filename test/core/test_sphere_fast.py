@@ -1,6 +1,6 @@
 """The sphere controller's float fast path gives numpy's numbers.
 
-``SphereController._plan`` runs on Python floats (numpy only for matrix products).  Here
+``SphereController._plan`` runs on Python floats.  Here
 the same plan is composed of numpy operations (``_Reference``), and both must agree on
 states met in closed loop and on random ones, on three layouts, within rounding (1e-9
 relative: the two sum in different orders; a wrong formula is off by far more).
@@ -15,7 +15,7 @@ import pytest
 from cob_icm_controller.core.base import BaseModel
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.controllers import make_controller
-from cob_icm_controller.core.controllers.sphere import _exp
+from cob_icm_controller.core.controllers.sphere import _exp, _least_violation
 from cob_icm_controller.core.plant import WheelModulePlant
 from cob_icm_controller.core.scenarios import make_scenario
 import numpy_oracles as oracle
@@ -291,3 +291,60 @@ def test_plan_equals_numpy_on_random_states(layout):
         infeasible += _assert_same_plan(ctrl, n_pred.tolist(), y_pred.tolist(),
                                         float(rng.uniform(-1.5, 1.5)), n_t.tolist())
     assert infeasible > 0          # the rare branches were met too
+
+
+def _ref_least_violation(lo, hi, base, step):
+    """The least-violation search as a plain loop: every candidate, every row, in order."""
+    lower, upper = [], []
+    for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
+        if abs(s_i) > 1e-15:
+            a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
+            lower.append(min(max(min(a1, a2), 0.0), 1.0))
+            upper.append(min(max(max(a1, a2), 0.0), 1.0))
+    best, best_violation = 0.0, math.inf
+    for cand in [0.0, 1.0] + lower + upper:
+        violation = -math.inf
+        for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
+            value = b_i + cand * s_i
+            violation = max(violation, l_i - value, value - h_i)
+        if violation < best_violation:
+            best, best_violation = cand, violation
+    return best
+
+
+def test_least_violation_is_the_plain_search_to_the_bit():
+    # the search gives candidates up early and tries rows out of order: the same pick as
+    # trying everything, also where candidates tie (values on a coarse grid) and rows do
+    # not move (zero steps)
+    rng = np.random.default_rng(5)
+    for k in range(3000):
+        rows = int(rng.integers(1, 16))
+        lo = rng.uniform(-2.0, 0.0, rows)
+        hi = lo + rng.uniform(-0.5, 1.0, rows)
+        base, step = rng.uniform(-3.0, 3.0, rows), rng.uniform(-3.0, 3.0, rows)
+        step[rng.uniform(size=rows) < 0.2] = 0.0
+        if k % 2:
+            lo, hi, base, step = (np.round(x * 4.0) / 4.0 for x in (lo, hi, base, step))
+        args = [x.tolist() for x in (lo, hi, base, step)]
+        got, expected = _least_violation(*args), _ref_least_violation(*args)
+        assert (got, math.copysign(1.0, got)) == (expected, math.copysign(1.0, expected))
+
+
+@pytest.mark.parametrize('layout', ['cob3', 'tri3', 'hex6'])
+def test_geometry_on_a_steering_axis_is_numpy_s(layout):
+    # an ICM exactly on a wheel's steering axis: that wheel's terms divide by zero, and
+    # the geometry carries numpy's inf/nan there, the other wheels' terms unchanged
+    base, ctrl_cfg, _, _ = load_all(layout)
+    model = BaseModel(base)
+    ctrl = make_controller('sphere', model, _one_point(ctrl_cfg), 0.05)
+    ref = _Reference(ctrl)
+    for x, y in zip(model.x.tolist(), model.y.tolist()):
+        n = [0.6 * y / model.d_max, -(0.6 * x / model.d_max), 0.6]   # u = v = 0 exactly
+        with np.errstate(divide='ignore', invalid='ignore'):
+            qb_r, basis_r, psi_r, g_r, gb_r = ref.geometry(np.array(n))
+            qb, (e1, e2), _, psi, g, gb = ctrl._geometry(n)
+        assert not np.isfinite(np.asarray(qb, dtype=float)).all()
+        for got, expected in ((qb, qb_r), (np.array([e1, e2]).T, basis_r), (psi, psi_r),
+                              (g, g_r), (gb, gb_r)):
+            np.testing.assert_allclose(np.asarray(got, dtype=float), expected,
+                                       rtol=1e-9, atol=1e-12)

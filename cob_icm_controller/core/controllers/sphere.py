@@ -24,7 +24,7 @@ where the previous one ended, so a plant that honours accelerations follows it e
 
 How it is computed.  N is 3 to 6 wheels and the vectors have 3 components: numpy's
 per-call overhead would be most of a cycle's cost, so the cycle runs on Python floats
-(lists); the products of several vectors with one matrix are one numpy call.  The tests
+(lists), a wheel's terms computed together in one loop over the wheels.  The tests
 hold the cycle to an array form of the same equations (test/core/test_sphere_fast.py, to
 1e-9 relative).
 """
