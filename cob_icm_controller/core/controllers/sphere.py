@@ -24,7 +24,7 @@ where the previous one ended, so a plant that honours accelerations follows it e
 
 How it is computed.  N is 3 to 6 wheels and the vectors have 3 components: numpy's
 per-call overhead would be most of a cycle's cost, so the cycle runs on Python floats
-(lists); the products of several vectors with one matrix are one numpy call.  The tests
+(lists), a wheel's terms computed together in one loop over the wheels.  The tests
 hold the cycle to an array form of the same equations (test/core/test_sphere_fast.py, to
 1e-9 relative).
 """
@@ -32,7 +32,6 @@ hold the cycle to an array form of the same equations (test/core/test_sphere_fas
 from __future__ import annotations
 
 import math
-import operator
 
 import numpy as np
 
@@ -51,46 +50,31 @@ def _dot2(a, b):
     return a[0] * b[0] + a[1] * b[1]
 
 
-def _column_dot(a, b):
-    """Return the dot product of two N-vectors."""
-    return sum(map(operator.mul, a, b))
-
-
-def _products(matrix, vectors):
-    """Return ``[matrix @ v for v in vectors]`` for a matrix given as a list of rows.
-
-    Rows of two or three floats: written out, as for :func:`_dot`.
-    """
-    if len(matrix[0]) == 2:
-        return [[r[0] * v[0] + r[1] * v[1] for r in matrix] for v in vectors]
-    return [[r[0] * v[0] + r[1] * v[1] + r[2] * v[2] for r in matrix] for v in vectors]
-
-
 def _exp(n, v, dt):
     """Move from unit vector n along tangent velocity v for dt (the sphere's exponential map)."""
-    speed = math.sqrt(_dot(v, v))
+    v0, v1, v2 = v
+    speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
     angle = speed * dt
     if angle < 1e-12:
         return n
     ca, sa = math.cos(angle), math.sin(angle)
-    out = [ca * a + sa * (b / speed) for a, b in zip(n, v)]
-    norm = math.sqrt(_dot(out, out))
-    return [x / norm for x in out]
-
-
-def _cross(a, b):
-    """Return the cross product of two 3-vectors."""
-    return [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+    n0, n1, n2 = n
+    o0 = ca * n0 + sa * (v0 / speed)
+    o1 = ca * n1 + sa * (v1 / speed)
+    o2 = ca * n2 + sa * (v2 / speed)
+    norm = math.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+    return [o0 / norm, o1 / norm, o2 / norm]
 
 
 def _basis(n):
     """Return an orthonormal basis ``(e1, e2)`` of the tangent plane at n."""
-    a = (0.0, 0.0, 1.0) if abs(n[2]) < 0.9 else (1.0, 0.0, 0.0)
-    an = _dot(a, n)
-    t = [a[0] - an * n[0], a[1] - an * n[1], a[2] - an * n[2]]
-    norm = math.sqrt(_dot(t, t))
-    e1 = [t[0] / norm, t[1] / norm, t[2] / norm]
-    return e1, _cross(n, e1)
+    n0, n1, n2 = n
+    a0, a1, a2 = (0.0, 0.0, 1.0) if abs(n2) < 0.9 else (1.0, 0.0, 0.0)
+    an = a0 * n0 + a1 * n1 + a2 * n2
+    t0, t1, t2 = a0 - an * n0, a1 - an * n1, a2 - an * n2
+    norm = math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+    e0, e1, e2 = t0 / norm, t1 / norm, t2 / norm
+    return [e0, e1, e2], [n1 * e2 - n2 * e1, n2 * e0 - n0 * e2, n0 * e1 - n1 * e0]
 
 
 def _largest_step(lo, hi, base, step, smallest=False):
@@ -127,21 +111,29 @@ def _least_violation(lo, hi, base, step):
 
     The candidates are 0, 1 and each moving row's bounds clipped to [0, 1] (the lower
     bounds first, then the upper, rows in order); the first with the smallest worst
-    violation wins, as np.argmin picks it.
+    violation wins, as np.argmin picks it.  A candidate no better than the best so far is
+    given up at the first row that shows it, and the row that last showed it is tried
+    first (the worst violation is a maximum: the order of the rows does not change it).
     """
     lower, upper = [], []
     for l_i, h_i, b_i, s_i in zip(lo, hi, base, step):
         if abs(s_i) > 1e-15:
             a1, a2 = (l_i - b_i) / s_i, (h_i - b_i) / s_i
-            lower.append(min(max(min(a1, a2), 0.0), 1.0))
-            upper.append(min(max(max(a1, a2), 0.0), 1.0))
+            low = a2 if a2 < a1 else a1         # min(a1, a2) and max(a1, a2)
+            high = a2 if a2 > a1 else a1
+            lower.append(1.0 if low > 1.0 else (0.0 if low < 0.0 else low))
+            upper.append(1.0 if high > 1.0 else (0.0 if high < 0.0 else high))
     rows = list(zip(lo, hi, base, step))
     best, best_violation = 0.0, math.inf
+    hot_l, hot_h, hot_b, hot_s = rows[0]        # the row tried first for each candidate
     for cand in [0.0, 1.0] + lower + upper:
-        # the worst of every row's two violations; a candidate no better than the best
-        # so far is given up as soon as that shows
+        value = hot_b + cand * hot_s
+        if hot_l - value >= best_violation or value - hot_h >= best_violation:
+            continue
+        # the worst of every row's two violations (as max() has it: NaN left out)
         violation = -math.inf
-        for l_i, h_i, b_i, s_i in rows:
+        for row in rows:
+            l_i, h_i, b_i, s_i = row
             value = b_i + cand * s_i
             below, above = l_i - value, value - h_i
             if below > violation:
@@ -149,6 +141,7 @@ def _least_violation(lo, hi, base, step):
             if above > violation:
                 violation = above
             if violation >= best_violation:
+                hot_l, hot_h, hot_b, hot_s = row
                 break
         if violation < best_violation:
             best, best_violation = cand, violation
@@ -172,28 +165,40 @@ def _nearest_within(value, gains, lo, hi):
 
 
 def _rate_window(rates, step, limit):
-    """Return the bounds (lo, hi) of rates one step of change from ``rates``, within limit.
+    """Return the bounds of rates one step of change from ``rates``, within limit.
 
-    ``np.maximum(-limit, rates - step)`` and ``np.minimum(limit, rates + step)``.
+    ``(lo, hi, lo - 1e-12, hi + 1e-12)`` with ``lo = np.maximum(-limit, rates - step)`` and
+    ``hi = np.minimum(limit, rates + step)``, as lists.
     """
-    lo, hi = [], []
+    lo, hi, lo_x, hi_x = [], [], [], []
     for x in rates:
         a, b = x - step, x + step
-        lo.append(a if a > -limit else -limit)
-        hi.append(b if b < limit else limit)
-    return lo, hi
+        a = a if a > -limit else -limit
+        b = b if b < limit else limit
+        lo.append(a)
+        hi.append(b)
+        lo_x.append(a - 1e-12)
+        hi_x.append(b + 1e-12)
+    return lo, hi, lo_x, hi_x
 
 
 def _clip_window(values, rates, step, limit):
-    """Return ``np.clip(np.clip(values, rates - step, rates + step), -limit, limit)``."""
+    """Return ``np.clip(np.clip(values, rates - step, rates + step), -limit, limit)``.
+
+    And whether that moved a value by more than 1e-9.
+    """
     out = []
-    for x, w in zip(values, rates):
+    moved = False
+    for value, w in zip(values, rates):
         a, b = w - step, w + step
-        x = a if x < a else x
+        x = a if value < a else value
         x = b if x > b else x
         x = -limit if x < -limit else x
-        out.append(limit if x > limit else x)
-    return out
+        x = limit if x > limit else x
+        out.append(x)
+        if abs(x - value) > 1e-9:
+            moved = True
+    return out, moved
 
 
 #: each segment's end rates are this blend of "land on the new ICM's steering angles
@@ -213,17 +218,16 @@ REPLANS = 4
 MIN_WINDOW = 0.05
 
 
-def _least_squares(a0, a1, b):
-    """Return the x (2,) minimising |a x - b| for a (M, 2) of columns a0, a1.
+def _least_squares(m00, m01, m11, r0, r1):
+    """Return the x (2,) minimising |a x - b| for a (M, 2), from its normal equations.
 
+    ``m00, m01, m11`` are the products of a's columns, ``r0, r1`` those of each with b.
     Zero if the columns are degenerate.
     """
-    m00, m01, m11 = _column_dot(a0, a0), _column_dot(a0, a1), _column_dot(a1, a1)
-    r0, r1 = _column_dot(a0, b), _column_dot(a1, b)
     det = m00 * m11 - m01 * m01
     if abs(det) <= 1e-12 * max(1.0, m00 * m11):
-        return [0.0, 0.0]
-    return [(m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det]
+        return 0.0, 0.0
+    return (m11 * r0 - m01 * r1) / det, (m00 * r1 - m01 * r0) / det
 
 
 def _hermite_weights(s, dt):
@@ -291,6 +295,9 @@ class SphereController(FastPathMixin, Controller):
         self._steer_accel_limit, self._drive_accel_limit = self.s_acc, self.d_acc
         self._s_scale = self._d_scale = 1.0     # the acceleration windows' narrowing
         self._k_xy = [(x / self._d_max, y / self._d_max) for x, y in zip(self._xs, self._ys)]
+        self._turn = self.gains.turn_share * self.d_acc    # drive rate change for turning
+        self._cos_replan = math.cos(2e-3)   # a prediction this far off is planned again
+        self._cos_influence = math.cos(self.gains.influence)
 
     # ------------------------------------------------------------------ state
     n = property(lambda self: np.array(self._n), doc='the ICM, a unit vector (3,)')
@@ -362,38 +369,6 @@ class SphereController(FastPathMixin, Controller):
         uy = [n1 + n2 * x / d_max for x in self._xs]
         return ux, uy
 
-    def _wheel_terms(self, n, with_w=True):
-        """Return (ux, uy, Q, W) at n (lists; Q and W flat, row by row).
-
-        ``(ux, uy)`` (N,) are the axis velocities per unit rho; ``Q`` (N, 3) maps an ICM
-        velocity to steering rates (eq 10 on the sphere); ``W`` (N, 3) maps it to the rate
-        of change of |u_i|, the wheel speed per unit rho (eq 12's geometric part).  W is
-        None unless ``with_w``.
-        """
-        ux, uy = self._axis_velocities(n)
-        norm2 = [u * u + v * v for u, v in zip(ux, uy)]
-        if 0.0 in norm2:
-            # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
-            # inf/nan where Python floats would raise
-            with np.errstate(divide='ignore', invalid='ignore'):
-                return self._wheel_matrices(ux, uy, [np.float64(x) for x in norm2], with_w,
-                                            np.sqrt)
-        return self._wheel_matrices(ux, uy, norm2, with_w, math.sqrt)
-
-    def _wheel_matrices(self, ux, uy, norm2, with_w, sqrt):
-        """Return :meth:`_wheel_terms` from the axis velocities and their squared norms."""
-        d_max = self._d_max
-        q = []
-        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
-            q += (-v / m2, u / m2, (u * x + v * y) / (d_max * m2))
-        if not with_w:
-            return ux, uy, q, None
-        w = []
-        for u, v, m2, x, y in zip(ux, uy, norm2, self._xs, self._ys):
-            m = sqrt(m2)
-            w += (u / m, v / m, (v * x - u * y) / (d_max * m))
-        return ux, uy, q, w
-
     def _steer_angles(self, ux, uy, speed):
         """Return the steering angles nearest the plan's current ones, and the drive signs.
 
@@ -405,48 +380,50 @@ class SphereController(FastPathMixin, Controller):
     def _field(self, n, target):
         """Return the ICM velocity (tangent at n) the field asks for."""
         g = self.gains
-        c = max(-1.0, min(1.0, _dot(n, target)))
-        alpha = math.acos(c)
-        v = [0.0, 0.0, 0.0]
-        if alpha > 1e-9:
-            t = [target[0] - c * n[0], target[1] - c * n[1], target[2] - c * n[2]]
-            gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(_dot(t, t))
-            v = [gain * t[0] / norm, gain * t[1] / norm, gain * t[2] / norm]
         n0, n1, n2 = n
-        cos_all = [x * n0 + y * n1 + z * n2 for x, y, z in self._singular_rows]
+        x0, x1, x2 = target
+        c = max(-1.0, min(1.0, n0 * x0 + n1 * x1 + n2 * x2))
+        alpha = math.acos(c)
+        v0 = v1 = v2 = 0.0
+        if alpha > 1e-9:
+            t0, t1, t2 = x0 - c * n0, x1 - c * n1, x2 - c * n2
+            gain, norm = min(g.v_max, g.k_att * alpha), math.sqrt(t0 * t0 + t1 * t1 + t2 * t2)
+            v0, v1, v2 = gain * t0 / norm, gain * t1 / norm, gain * t2 / norm
+        rows = self._singular_rows
+        cos_all = [x * n0 + y * n1 + z * n2 for x, y, z in rows]
         closest = math.acos(max(-1.0, min(1.0, max(cos_all))))
-        speed = math.sqrt(_dot(v, v))
+        speed = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
         cap = g.k_near * closest
         if speed > cap:
             f = cap / speed
-            v = [v[0] * f, v[1] * f, v[2] * f]
-        cos_influence = math.cos(g.influence)
+            v0, v1, v2 = v0 * f, v1 * f, v2 * f
+        cos_influence, influence, clearance = self._cos_influence, g.influence, g.clearance
         for j, cs in enumerate(cos_all):
             if not cs > cos_influence:
                 continue
-            s = self._singular_rows[j]
+            s0, s1, s2 = rows[j]
             cs = min(1.0, cs)
             delta = math.acos(cs)
-            d = [s[0] - cs * n[0], s[1] - cs * n[1], s[2] - cs * n[2]]
-            norm = math.sqrt(_dot(d, d))
+            d0, d1, d2 = s0 - cs * n0, s1 - cs * n1, s2 - cs * n2
+            norm = math.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
             if norm < 1e-12:
                 continue
-            d = [d[0] / norm, d[1] / norm, d[2] / norm]
-            w = min(1.0, (g.influence - delta) / (g.influence - g.clearance))
-            approach = _dot(v, d)
+            d0, d1, d2 = d0 / norm, d1 / norm, d2 / norm
+            w = min(1.0, (influence - delta) / (influence - clearance))
+            approach = v0 * d0 + v1 * d1 + v2 * d2
             if approach > 0.0:
                 f = w * approach
-                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
+                v0, v1, v2 = v0 - f * d0, v1 - f * d1, v2 - f * d2
                 # a target beyond the obstacle is reached round its side, not never
-                target_delta = math.acos(max(-1.0, min(1.0, _dot(target, s))))
-                if target_delta > g.clearance:
-                    side = _cross(n, d)
-                    f = f * (1.0 if _dot(v, side) >= 0.0 else -1.0)
-                    v = [v[0] + f * side[0], v[1] + f * side[1], v[2] + f * side[2]]
-            if delta < g.clearance:
-                f = g.push * (g.clearance - delta)
-                v = [v[0] - f * d[0], v[1] - f * d[1], v[2] - f * d[2]]
-        return v
+                target_delta = math.acos(max(-1.0, min(1.0, x0 * s0 + x1 * s1 + x2 * s2)))
+                if target_delta > clearance:
+                    side0, side1, side2 = n1 * d2 - n2 * d1, n2 * d0 - n0 * d2, n0 * d1 - n1 * d0
+                    f = f * (1.0 if v0 * side0 + v1 * side1 + v2 * side2 >= 0.0 else -1.0)
+                    v0, v1, v2 = v0 + f * side0, v1 + f * side1, v2 + f * side2
+            if delta < clearance:
+                f = g.push * (clearance - delta)
+                v0, v1, v2 = v0 - f * d0, v1 - f * d1, v2 - f * d2
+        return [v0, v1, v2]
 
     def _choose_target(self, rho_t, n_t):
         """Return the signed (rho, n) of the target or its antipode: the one that steers less.
@@ -484,8 +461,7 @@ class SphereController(FastPathMixin, Controller):
         if self.aligning:
             self._align_step()
             return
-        rho_t, phi_t, theta_t = (float(x) for x in self.limited_target(target))
-        key = (rho_t, phi_t, theta_t)
+        rho_t, phi_t, theta_t = key = tuple(self.limited_target(target).tolist())
         if key != self._choice_key:          # decide once per target: no chattering
             ct = math.cos(theta_t)
             n_t = [ct * math.cos(phi_t), ct * math.sin(phi_t), math.sin(theta_t)]
@@ -508,13 +484,18 @@ class SphereController(FastPathMixin, Controller):
         # predicted with the present velocity (a predictor extrapolating the last change
         # would leave the field's attraction an undamped mode at k_att dt = 0.5)
         n_pred = _exp(n, n_dot, dt)
-        plan = self._plan(n_pred, n_dot, rho_t, n_t)
-        n_true = _exp(n, [0.5 * (a + b) for a, b in zip(n_dot, plan[1])], dt)
+        windows = self._windows()
+        icm = self._plan_icm(n_pred, n_dot, rho_t, n_t, windows)
+        (a0, a1, a2), (b0, b1, b2) = n_dot, icm[1]
+        t0, t1, t2 = _exp(n, [0.5 * (a0 + b0), 0.5 * (a1 + b1), 0.5 * (a2 + b2)], dt)
+        n_true = [t0, t1, t2]
         start = (n_pred, n_dot)
-        if _dot(n_true, n_pred) < math.cos(2e-3):
-            # the field was asked at the wrong place: ask it where the ICM will be
-            start = (n_true, plan[1])
-            plan = self._plan(n_true, plan[1], rho_t, n_t)
+        if t0 * n_pred[0] + t1 * n_pred[1] + t2 * n_pred[2] < self._cos_replan:
+            # the field was asked at the wrong place: ask it where the ICM will be (rho
+            # is planned once, after the ICM's step that is kept)
+            start = (n_true, icm[1])
+            icm = self._plan_icm(n_true, icm[1], rho_t, n_t, windows)
+        plan = self._plan_rho(icm, windows)
         if not self._exact:
             self._emit(*plan)
             return
@@ -552,40 +533,80 @@ class SphereController(FastPathMixin, Controller):
         change per unit rho and ICM velocity (None unless ``with_gb``).  Lists of floats.
         """
         e1, e2 = _basis(n)
-        basis_rows = [[e1[0], e2[0]], [e1[1], e2[1]], [e1[2], e2[2]]]
-        ux, uy, q, w = self._wheel_terms(n, with_gb)
-        if type(q[0]) is not float:
-            # on a steering axis: numpy scalars carry the IEEE inf/nan (see _wheel_terms)
+        try:
+            return self._tangent_terms(n, e1, e2, with_gb, 1.0, math.sqrt)
+        except ZeroDivisionError:
+            # on a steering axis (the field keeps the ICM away): numpy scalars give IEEE
+            # inf/nan where Python floats raise
             with np.errstate(divide='ignore', invalid='ignore'):
-                return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
-        return self._tangent_terms(n, e1, e2, basis_rows, ux, uy, q, w)
+                return self._tangent_terms(n, e1, e2, with_gb, np.float64(1.0), np.sqrt)
 
-    def _tangent_terms(self, n, e1, e2, basis_rows, ux, uy, q, w):
-        """Return :meth:`_geometry` from the tangent basis and the wheel terms."""
-        speed = [math.sqrt(u * u + v * v) for u, v in zip(ux, uy)]
-        psi, sign = self._steer_angles(ux, uy, speed)
+    def _tangent_terms(self, n, e1, e2, with_gb, one, sqrt):
+        """Return :meth:`_geometry` from the tangent basis, in the number type of ``one``.
+
+        Per wheel, ``(u, v)`` is the axis velocity per unit rho, ``Q`` (a row of 3) maps an
+        ICM velocity to its steering rate (eq 10 on the sphere) and ``W`` (a row of 3) to
+        the rate of change of |u_i|, the wheel speed per unit rho (eq 12's geometric
+        part); both are taken times the basis at once.
+        """
         d_max, r, d_w = self._d_max, self._r, self._d_w
-        omega = d_w * n[2] / d_max
-        g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
+        n0, n1, n2 = n
         a0, a1, a2 = e1
         b0, b1, b2 = e2
-        # steer rates per tangent coordinates: Q times the basis, row by row
-        qb = [[q[i] * a0 + q[i + 1] * a1 + q[i + 2] * a2,
-               q[i] * b0 + q[i + 1] * b1 + q[i + 2] * b2] for i in range(0, len(q), 3)]
-        if w is None:
+        ux, uy, qb, speed, wb = [], [], [], [], []
+        for x, y in zip(self._xs, self._ys):
+            u = n0 - n2 * y / d_max
+            v = n1 + n2 * x / d_max
+            m2 = (u * u + v * v) * one
+            q0, q1, q2 = -v / m2, u / m2, (u * x + v * y) / (d_max * m2)
+            ux.append(u)
+            uy.append(v)
+            qb.append([q0 * a0 + q1 * a1 + q2 * a2, q0 * b0 + q1 * b1 + q2 * b2])
+            m = sqrt(m2)
+            speed.append(m)
+            if with_gb:
+                w0, w1, w2 = u / m, v / m, (v * x - u * y) / (d_max * m)
+                wb.append((w0 * a0 + w1 * a1 + w2 * a2, w0 * b0 + w1 * b1 + w2 * b2))
+        if sqrt is not math.sqrt:
+            speed = [float(x) for x in speed]      # the axis speeds as floats
+        psi, sign = self.model.steer_angles_lists(ux, uy, self._psi, speed)
+        omega = d_w * n[2] / d_max
+        basis_rows = [[a0, b0], [a1, b1], [a2, b2]]
+        if not with_gb:
+            g = [(s * sp - omega) / r for s, sp in zip(sign, speed)]
             return qb, (e1, e2), basis_rows, psi, g, None
         # the drive-rate change per unit rho and ICM velocity: (sign W) times the basis,
         # less the wheel offset's share of the rotation
         c0, c1 = d_w / d_max * a2, d_w / d_max * b2
-        gb = [[(s * (w[j] * a0 + w[j + 1] * a1 + w[j + 2] * a2) - c0) / r,
-               (s * (w[j] * b0 + w[j + 1] * b1 + w[j + 2] * b2) - c1) / r]
-              for s, j in zip(sign, range(0, len(w), 3))]
+        g, gb = [], []
+        for s, sp, (wa, wb_) in zip(sign, speed, wb):
+            g.append((s * sp - omega) / r)
+            gb.append([(s * wa - c0) / r, (s * wb_ - c1) / r])
         return qb, (e1, e2), basis_rows, psi, g, gb
 
     def _trapezoid_rates(self, psi_new):
         """Return the end rates of constant-acceleration segments from psi to psi_new."""
         dt = self.dt
         return [2.0 * (p - q) / dt - w for p, q, w in zip(psi_new, self._psi, self._w_s)]
+
+    def _windows(self) -> tuple:
+        """Return the rate windows the plans of this cycle are made within (lists).
+
+        ``(s_lo, s_hi, d_lo, d_hi, lo, hi, s_lo_x, s_hi_x, d_lo_x, d_hi_x)``: one cycle of
+        acceleration round the steering and the drive rates within their limits, the
+        rows of the ICM step's linearised problem (steering, drive, turn), and the
+        steering and drive windows widened by 1e-12 for the exact check.  They depend on
+        the wheel state at the cycle's start and the windows' narrowing only.
+        """
+        dt = self.dt
+        s_lo, s_hi, s_lo_x, s_hi_x = _rate_window(self._w_s, self._s_scale * self.s_acc * dt,
+                                                  self.s_max)
+        d_lo, d_hi, d_lo_x, d_hi_x = _rate_window(self._w_d, self._d_scale * self.d_acc * dt,
+                                                  self.d_max_rate)
+        count, turn = len(s_lo), self._turn
+        return (s_lo, s_hi, d_lo, d_hi,
+                s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
+                s_lo_x, s_hi_x, d_lo_x, d_hi_x)
 
     def _plan(self, n_pred, y_pred, rho_t, n_t):
         """Choose the next ICM and rho within every wheel limit.
@@ -595,77 +616,128 @@ class SphereController(FastPathMixin, Controller):
         ICM's velocity at the end ``y_pred + (2 / dt) z``.  The largest step from "keep the
         wheels' rates" towards "what the field asks" within the linearised limits is
         taken, then checked exactly at the new ICM and shortened if the linearisation
-        was optimistic.  Vectors in and out are lists of floats.
+        was optimistic (:meth:`_plan_icm`); then rho (:meth:`_plan_rho`).  Vectors in and
+        out are lists of floats.
+        """
+        windows = self._windows()
+        return self._plan_rho(self._plan_icm(n_pred, y_pred, rho_t, n_t, windows), windows)
+
+    def _plan_icm(self, n_pred, y_pred, rho_t, n_t, windows):
+        """Do the first part of :meth:`_plan`: the ICM's displacement, rho held.
+
+        Returns what the second part takes: ``(n_next, n_dot_new, rho_t, y_d, psi_geo,
+        g_n, w_s_new, base_d)``, with rho_t lowered so that the field's ICM speed fits the
+        drives, ``y_d`` the field's velocity in the tangent basis and ``base_d`` the
+        drive rates at the new ICM with rho held.
         """
         dt = self.dt
         h = self.h
-        w_s, w_d = self._w_s, self._w_d
+        rho = self.rho
         qb, (e1, e2), basis_rows, psi_pred, g, gb = self._geometry(n_pred)
-        turn = self.gains.turn_share * self.d_acc
-        v_field = self._field(n_pred, n_t)
-        y_d = [_dot(e1, v_field), _dot(e2, v_field)]     # basis.T @ v: plain sums
-        if self.rho * rho_t < 0.0:
+        f0, f1, f2 = self._field(n_pred, n_t)
+        y_d = [e1[0] * f0 + e1[1] * f1 + e1[2] * f2,     # basis.T @ v: plain sums
+               e2[0] * f0 + e2[1] * f1 + e2[2] * f2]
+        if rho * rho_t < 0.0:
             # a drive reversal: rho passes through zero first and the ICM waits, so that
             # the wheels do not steer while the base barely moves (where a few mm/s of slip
             # would swing the measured direction of motion about)
             y_d = [0.0, 0.0]
+        yd0, yd1 = y_d
         k = 2.0 / dt
-        a = [[k * x, k * y] for x, y in qb]                # steer rates per displacement
-        yb_pred = [_dot(e1, y_pred), _dot(e2, y_pred)]
+        f0, f1, f2 = y_pred
+        yb0 = e1[0] * f0 + e1[1] * f1 + e1[2] * f2
+        yb1 = e2[0] * f0 + e2[1] * f1 + e2[2] * f2
         c = self._blend
-        qy, = _products(qb, [yb_pred])
-        w_0 = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_pred), qy)]
-        a0, a1 = zip(*a)
-        z_0 = _least_squares(a0, a1, [x - y for x, y in zip(w_s, w_0)])  # keep the rates
-        # the field's velocity at the end
-        z_d = [0.5 * dt * (yd - yb) for yd, yb in zip(y_d, yb_pred)]
-        dz = [z_d[0] - z_0[0], z_d[1] - z_0[1]]
-        g_yd, g_base, g_step = _products(gb, [y_d, [yb_pred[0] + k * z_0[0],
-                                                    yb_pred[1] + k * z_0[1]],
-                                              [k * dz[0], k * dz[1]]])
+        keep = 1.0 - c
+        # per wheel: the steer rates per displacement (k Q, a row of 2), the rates w_0 the
+        # present ICM velocity lands with (trapezoid and ICM rates blended), and the
+        # normal equations of "keep the rates" (sums over the wheels in their order)
+        a, w_0 = [], []
+        m00 = m01 = m11 = r0 = r1 = 0.0
+        for (q0, q1), p_new, p, w in zip(qb, psi_pred, self._psi, self._w_s):
+            a0, a1 = k * q0, k * q1
+            w0 = keep * (2.0 * (p_new - p) / dt - w) + c * (q0 * yb0 + q1 * yb1)
+            a.append((a0, a1))
+            w_0.append(w0)
+            e = w - w0
+            m00 += a0 * a0
+            m01 += a0 * a1
+            m11 += a1 * a1
+            r0 += a0 * e
+            r1 += a1 * e
+        z00, z01 = _least_squares(m00, m01, m11, r0, r1)       # keep the rates
+        # towards the field's velocity at the end
+        dz0 = 0.5 * dt * (yd0 - yb0) - z00
+        dz1 = 0.5 * dt * (yd1 - yb1) - z01
+        gbase0, gbase1 = yb0 + k * z00, yb1 + k * z01
+        gstep0, gstep1 = k * dz0, k * dz1
+        # the rows of the linearised problem: steering rates, drive rates, turn
+        need, base_s, step_s, base_d, step_d, base_t, step_t = [], [], [], [], [], [], []
+        for (a0, a1), w0, (gb0, gb1), gi in zip(a, w_0, gb, g):
+            need.append(abs(gb0 * yd0 + gb1 * yd1))
+            bs = w0 + (a0 * z00 + a1 * z01)
+            st = a0 * dz0 + a1 * dz1
+            base_s.append(bs)
+            step_s.append(st)
+            base_d.append(rho * gi + h * bs)
+            step_d.append(h * st)
+            base_t.append(rho * (gb0 * gbase0 + gb1 * gbase1))
+            step_t.append(rho * (gb0 * gstep0 + gb1 * gstep1))
         # slow down to turn: the rho at which the field's ICM speed fits the drives
-        need = max(abs(x) for x in g_yd)
+        need = max(need)
+        turn = self._turn
         if need * abs(rho_t) > turn:
             rho_t = math.copysign(turn / need, rho_t)
-        s_lo, s_hi = _rate_window(w_s, self._s_scale * self.s_acc * dt, self.s_max)
-        d_lo, d_hi = _rate_window(w_d, self._d_scale * self.d_acc * dt, self.d_max_rate)
-        rho = self.rho
-        # 1. the ICM displacement, rho held
-        a_z0, step_s = _products(a, [z_0, dz])
-        base_s = [x + y for x, y in zip(w_0, a_z0)]
-        count = len(w_s)
-        lam, ok = _largest_step(
-            s_lo + d_lo + [-turn] * count, s_hi + d_hi + [turn] * count,
-            base_s + [rho * x + h * y for x, y in zip(g, base_s)] + [rho * x for x in g_base],
-            step_s + [h * x for x in step_s] + [rho * x for x in g_step])
+        _, _, _, _, lo, hi, s_lo_x, s_hi_x, d_lo_x, d_hi_x = windows
+        lam, ok = _largest_step(lo, hi, base_s + base_d + base_t, step_s + step_d + step_t)
         if not ok:
             self.infeasible_cycles += 1
         # exactly at the new ICM: shorten the step until the true rates fit
-        exact_lo = [x - 1e-12 for x in s_lo + d_lo]
-        exact_hi = [x + 1e-12 for x in s_hi + d_hi]
+        psi, w_s = self._psi, self._w_s
         for _ in range(8):
-            z = [z_0[0] + lam * dz[0], z_0[1] + lam * dz[1]]
-            step_3d, n_dot_new = _products(basis_rows, [z, [yb_pred[0] + k * z[0],
-                                                            yb_pred[1] + k * z[1]]])
-            n_next = _exp(n_pred, step_3d, 1.0)
+            z0, z1 = z00 + lam * dz0, z01 + lam * dz1
+            v0, v1 = yb0 + k * z0, yb1 + k * z1
+            n_next = _exp(n_pred, [x * z0 + y * z1 for x, y in basis_rows], 1.0)
             qb_n, (e1_n, e2_n), _, psi_geo, g_n, _ = self._geometry(n_next, False)
-            radial = _dot(n_dot_new, n_next)
-            n_dot_new = [x - radial * y for x, y in zip(n_dot_new, n_next)]  # tangent
-            qn, = _products(qb_n, [[_dot(e1_n, n_dot_new), _dot(e2_n, n_dot_new)]])
-            w_s_new = [(1.0 - c) * t + c * q for t, q in zip(self._trapezoid_rates(psi_geo), qn)]
-            base_d = [rho * x + h * y for x, y in zip(g_n, w_s_new)]
-            rates = w_s_new + base_d
-            if (all(r >= b for r, b in zip(rates, exact_lo))
-                    and all(r <= b for r, b in zip(rates, exact_hi))
-                    and (not self._exact or (self._steer_path_fits(n_next, n_dot_new)
+            (x0, y0), (x1, y1), (x2, y2) = basis_rows
+            f0, f1, f2 = x0 * v0 + y0 * v1, x1 * v0 + y1 * v1, x2 * v0 + y2 * v1
+            m0, m1, m2 = n_next
+            radial = f0 * m0 + f1 * m1 + f2 * m2
+            f0, f1, f2 = f0 - radial * m0, f1 - radial * m1, f2 - radial * m2     # tangent
+            n_dot_new = [f0, f1, f2]
+            t0 = e1_n[0] * f0 + e1_n[1] * f1 + e1_n[2] * f2
+            t1 = e2_n[0] * f0 + e2_n[1] * f1 + e2_n[2] * f2
+            w_s_new, base_d = [], []
+            fits = True
+            for (q0, q1), p_new, p, w, gi, s_l, s_h, d_l, d_h in zip(
+                    qb_n, psi_geo, psi, w_s, g_n, s_lo_x, s_hi_x, d_lo_x, d_hi_x):
+                ws = keep * (2.0 * (p_new - p) / dt - w) + c * (q0 * t0 + q1 * t1)
+                bd = rho * gi + h * ws
+                w_s_new.append(ws)
+                base_d.append(bd)
+                if not (ws >= s_l and ws <= s_h and bd >= d_l and bd <= d_h):
+                    fits = False
+            if fits and (not self._exact or (self._steer_path_fits(n_next, n_dot_new)
                                              and self._drive_path_fits(n_next, n_dot_new,
-                                                                       psi_geo)))):
+                                                                       psi_geo))):
                 break
             lam *= 0.5
+        return n_next, n_dot_new, rho_t, y_d, psi_geo, g_n, w_s_new, base_d
+
+    def _plan_rho(self, icm, windows):
+        """Do the second part of :meth:`_plan`: rho, the ICM's step (``icm``) taken.
+
+        Returns ``(n_next, n_dot_new, rho_new, psi_new, w_s_new, w_d_new)``.
+        """
+        n_next, n_dot_new, rho_t, y_d, psi_geo, g_n, w_s_new, base_d = icm
+        d_lo, d_hi = windows[2], windows[3]
+        dt = self.dt
+        h = self.h
+        rho = self.rho
         if self._exact:
             psi_new = psi_geo        # several points a cycle: the wheels land exactly
         else:
-            psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, w_s, w_s_new)]
+            psi_new = [p + 0.5 * (x + y) * dt for p, x, y in zip(self._psi, self._w_s, w_s_new)]
         # 2. rho towards its target with the steering fixed, leaving the drives headroom
         #    for the next cycle's steering
         # (blended by how fast the field asks the ICM to move, so that it does not toggle)
@@ -673,8 +745,14 @@ class SphereController(FastPathMixin, Controller):
         room = self.d_max_rate * (1.0 - (1.0 - self.gains.headroom) * turning)
         # the room is kept as far as one cycle's drive accelerations reach: a drive
         # beyond it (the room shrinks as the field turns) comes back at the limit
-        room_lo = [max(x, min(-room, y)) for x, y in zip(d_lo, d_hi)]
-        room_hi = [min(y, max(room, x)) for x, y in zip(d_lo, d_hi)]
+        # (max(lo, min(-room, hi)) and min(hi, max(room, lo)), written out)
+        room_lo, room_hi = [], []
+        nroom = -room
+        for x, y in zip(d_lo, d_hi):
+            m = y if y < nroom else nroom
+            room_lo.append(m if m > x else x)
+            m = x if x > room else room
+            room_hi.append(m if m < y else y)
         towards_target = [(rho_t - rho) * x for x in g_n]
         lam, ok = _largest_step(room_lo, room_hi, base_d, towards_target)
         if ok:
@@ -935,11 +1013,9 @@ class SphereController(FastPathMixin, Controller):
         dt = self.dt
         s_acc, s_max = c.max_steer_accel * dt, c.max_steer_rate
         d_acc, d_max = c.max_drive_accel * dt, c.max_drive_rate
-        s = _clip_window(w_s_new, self._w_s, s_acc, s_max)
-        d = _clip_window(w_d_new, self._w_d, d_acc, d_max)
-        clipped = (any(abs(x - y) > 1e-9 for x, y in zip(s, w_s_new))
-                   or any(abs(x - y) > 1e-9 for x, y in zip(d, w_d_new)))
-        return s, d, clipped
+        s, s_moved = _clip_window(w_s_new, self._w_s, s_acc, s_max)
+        d, d_moved = _clip_window(w_d_new, self._w_d, d_acc, d_max)
+        return s, d, s_moved or d_moved
 
     # -------------------------------------------------------------- alignment
     def _align_step(self) -> None:
