@@ -136,9 +136,19 @@ class JointFeedback:
             return True
         dt = max(now_ns - last, 0) * 1e-9 + SLACK_S
         rate, accel = self._rate[i], self._accel[i]
+        was = self._velocity[i]
         step = (position - self._position[i] + math.pi) % (2.0 * math.pi) - math.pi
-        return (abs(step) <= rate * dt
-                and abs(velocity - self._velocity[i]) <= accel * dt + SLACK_RATE * rate)
+        # a joint measured faster than its rate limit (lowered at run time) moves at up to
+        # that speed and brakes to the limit at the base's own deceleration, which the
+        # lowered acceleration limit does not bound: from it, any rate down to the limit
+        low = high = was
+        if was > rate:
+            low = rate
+        elif was < -rate:
+            high = -rate
+        reach = accel * dt + SLACK_RATE * rate
+        return (abs(step) <= max(rate, abs(was)) * dt
+                and low - reach <= velocity <= high + reach)
 
     def disputed(self, wall_now_ns: int) -> bool:
         """Return whether the measurement is in dispute (steady clock ``wall_now_ns``).

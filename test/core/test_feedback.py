@@ -170,3 +170,25 @@ def test_each_limit_alone_refuses(joint, value, velocity):
     position[joint], rates[joint] = value, velocity
     assert not feedback.update_values(names, position, rates, 11 * MS)
     assert feedback.disagreeing == 1
+
+
+@pytest.mark.parametrize('period_ms', [10, 100])
+def test_a_wheel_above_a_lowered_rate_limit_brakes_to_it_and_is_not_refused(period_ms):
+    """The rate limits lowered at run time while the drives turn at 12 rad/s (a slow mode):
+    the wheels keep their speed for the command delay, then brake to the new limit at the
+    base's own deceleration.  Those states are the one base's; none is refused.
+    """
+    feedback = _limited()
+    names = STEER + DRIVE
+    angle, v, t = 40.0, 12.0, 0
+    assert feedback.update_values(names, [0.3, 0.3, angle, angle], [0.0, 0.0, v, v], t)
+    feedback.limit(24.4, 5.0, 4.0, 5.0, 0.5)     # drives now 4 rad/s and 5 rad/s^2
+    for _ in range(2000 // period_ms):           # braking at 20 rad/s^2, then at 4 rad/s
+        dt = period_ms * 1e-3
+        new_v = max(v - 20.0 * dt, 4.0)
+        angle += 0.5 * (v + new_v) * dt
+        v, t = new_v, t + period_ms * MS
+        assert feedback.update_values(names, [0.3, 0.3, angle, angle], [0.0, 0.0, v, v], t), v
+    assert feedback.disagreeing == 0
+    # the lowered limits still refuse a second source: zeros beside the base at 4 rad/s
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + MS)

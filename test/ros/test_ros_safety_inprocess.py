@@ -123,3 +123,26 @@ def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig):
     assert r.ctrl.feedback.disagreeing == 1 and r.ctrl.restarts == 0
     rates = [min(np.abs(m.points[0].velocities[4:])) for m in r.tap.got['wheel_commands'][n:]]
     assert len(rates) >= 35 and min(rates) > 7.0          # driving at 8 rad/s throughout
+
+
+def test_drive_limits_lowered_while_driving_fast_are_no_dispute(rig):
+    """A base publishing joint_states at 10 Hz drives at 12 rad/s; max_drive_rate and
+    max_drive_accel are lowered at run time (a slow mode).  The wheels brake to the new
+    rate limit at the base's own deceleration: the one base's states, none refused, no
+    rest commanded, the base drives on at the new limit.
+    """
+    r = rig(WATCH, fake={'rate_hz': 10.0})
+
+    def drive(t):
+        r.tap.twist('cmd_vel', 0.9, 0.0, 0.0)
+
+    r.run_for(2.0, each_step=drive)
+    assert min(r.fake.plant.state.drive_rate) > 11.0
+    result = r.ctrl.set_parameters([Parameter('max_drive_rate', value=4.0),
+                                    Parameter('max_drive_accel', value=5.0)])
+    assert result[0].successful, result[0].reason
+    r.run_for(3.0, each_step=drive)
+    r.flush()
+    assert r.ctrl.feedback.disagreeing == 0 and r.ctrl.restarts == 0
+    last = r.tap.got['wheel_commands'][-10:]
+    assert min(min(np.abs(m.points[0].velocities[4:])) for m in last) > 3.9
