@@ -471,6 +471,7 @@ class IcmControllerNode(Node):
         elif cmd.later:                   # several points: a message of its own
             msg = JointTrajectory(joint_names=self._trajectory_msg.joint_names,
                                   points=convert.trajectory_points(cmd))
+            msg.header.frame_id = self.source_id      # names this controller to the base
             msg.header.stamp.sec, msg.header.stamp.nanosec = sec, nanosec
             self.wheel_commands_pub.publish(msg)
         elif layout is not None and -2**31 <= sec < 2**31:

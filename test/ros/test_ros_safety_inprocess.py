@@ -146,3 +146,19 @@ def test_drive_limits_lowered_while_driving_fast_are_no_dispute(rig):
     assert r.ctrl.feedback.disagreeing == 0 and r.ctrl.restarts == 0
     last = r.tap.got['wheel_commands'][-10:]
     assert min(min(np.abs(m.points[0].velocities[4:])) for m in last) > 3.9
+
+
+def test_commands_of_several_points_name_the_controller_to_the_base(rig):
+    """The tempo controller publishes several points a cycle, a rest command one point: both
+    carry the controller's name in the header, so the base follows one source and takes
+    the rest command too.
+    """
+    r = rig(WATCH, controller={'controller': 'tempo'})
+    r.run_for(1.0, each_step=lambda t: r.tap.twist('cmd_vel', 0.6, 0.0, 0.0))
+    assert r.ctrl.publish_rest()
+    r.run_for(0.05)
+    r.flush()
+    got = r.tap.got['wheel_commands']
+    assert {len(m.points) for m in got} >= {1, 6}
+    assert {m.header.frame_id for m in got} == {r.ctrl.source_id}
+    assert r.fake._source_lock.refused == 0
