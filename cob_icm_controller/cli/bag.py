@@ -11,6 +11,8 @@ remap rule).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import errno
 import os
 from pathlib import Path
 import signal
@@ -30,6 +32,22 @@ ORDER = 30
 def _cli_error(message: str) -> Exception:
     """Return a CliError of ``message`` squeezed onto one line."""
     return CliError(' '.join(str(message).split()))
+
+
+@contextlib.contextmanager
+def _unless_hung_up():
+    """Leave out the rest of a summary when the terminal has hung up (EIO on each write).
+
+    A closed terminal stops record and replay with SIGHUP as Ctrl-C does: the bag is done,
+    and the summary has nowhere to go; what is buffered for the terminal is dropped so that
+    the exit status stays the command's.
+    """
+    try:
+        yield
+    except OSError as err:
+        if err.errno != errno.EIO:
+            raise
+        sys.stdout = open(os.devnull, 'w')      # for the rest of the run, exit included
 
 
 def _user_errors(func: Callable[[Any], int]) -> Callable[[Any], int]:
@@ -195,15 +213,16 @@ def cmd_record(args: Any) -> int:
         raise _cli_error(f'recording stopped: {recorder.error} (kept what was written)')
     counts = recorder.counts
     types = recorder.topics
-    print(f'recorded {sum(counts.values())} messages on {len(counts)} topics in '
-          f'{elapsed:.1f} s to {recorder.path}')
-    width = max([len(t) for t in counts] + [len(t) for t in recorder.missing] + [5])
-    for topic in sorted(counts):
-        print(f'  {topic:<{width}}  {counts[topic]:>8}  {types[topic]}')
-    for topic in recorder.missing:
-        print(f'  {topic:<{width}}  {"-":>8}  (never published)')
-    for topic in recorder.unrecordable:
-        print(f'  {topic:<{width}}  {"-":>8}  (type not available here)')
+    with _unless_hung_up():
+        print(f'recorded {sum(counts.values())} messages on {len(counts)} topics in '
+              f'{elapsed:.1f} s to {recorder.path}')
+        width = max([len(t) for t in counts] + [len(t) for t in recorder.missing] + [5])
+        for topic in sorted(counts):
+            print(f'  {topic:<{width}}  {counts[topic]:>8}  {types[topic]}')
+        for topic in recorder.missing:
+            print(f'  {topic:<{width}}  {"-":>8}  (never published)')
+        for topic in recorder.unrecordable:
+            print(f'  {topic:<{width}}  {"-":>8}  (type not available here)')
     return 0
 
 
@@ -276,8 +295,9 @@ def cmd_replay(args: Any) -> int:
     if player is None:
         return 130 if interrupted else 1
     counts = player.counts
-    print(f'published {player.message_count} messages on {len(counts)} topics'
-          f"{' (interrupted)' if interrupted else ''}")
+    with _unless_hung_up():
+        print(f'published {player.message_count} messages on {len(counts)} topics'
+              f"{' (interrupted)' if interrupted else ''}")
     return 0
 
 

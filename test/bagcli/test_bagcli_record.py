@@ -276,3 +276,55 @@ def test_a_closed_terminal_stops_a_bag_command_as_ctrl_c_does_unless_under_nohup
         assert signal.getsignal(signal.SIGHUP) is signal.SIG_IGN
     finally:
         signal.signal(signal.SIGHUP, before)
+
+
+def _controlling_terminal() -> None:
+    """In the child, after setsid: make its stdin (the pty) its controlling terminal."""
+    import fcntl
+    import termios
+    fcntl.ioctl(0, termios.TIOCSCTTY, 0)
+
+
+@pytest.mark.multiprocess
+def test_record_on_a_terminal_that_closes_finishes_the_bag_and_exits_0(
+        loopback_context, isolated_env, tmp_path):
+    """``cob-icm record`` in a terminal that closes (SIGHUP, then EIO on every write to it):
+    the bag is finished and the exit status is 0, as for Ctrl-C; the summary has nowhere
+    to go and is left out.
+    """
+    import pty
+    import select
+
+    from rclpy.node import Node
+    bag = tmp_path / 'bag'
+    ns = _namespace(tmp_path)
+    master, slave = pty.openpty()
+    child = subprocess.Popen(
+        [sys.executable, '-m', 'cob_icm_controller.cli', 'record', '-o', str(bag),
+         'cmd_vel', '--ros-args', '-r', f'__ns:={ns}'],
+        env=isolated_env, cwd=str(REPO_ROOT), stdin=slave, stdout=slave, stderr=slave,
+        start_new_session=True, preexec_fn=_controlling_terminal)
+    os.close(slave)
+    node = Node('bagcli_publisher', context=loopback_context, namespace=ns)
+    try:
+        seen = b''
+        deadline = time.monotonic() + 30.0
+        while b'recording' not in seen:
+            assert time.monotonic() < deadline, seen
+            if select.select([master], [], [], 0.1)[0]:
+                seen += os.read(master, 4096)
+        _publish_to_child(node, 5)
+        os.close(master)                                    # the terminal goes away
+        master = None
+        status = child.wait(timeout=15)
+    finally:
+        node.destroy_node()
+        if master is not None:
+            os.close(master)
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+    assert (bag / 'metadata.yaml').is_file()
+    assert [m.linear.x for _, m in _rosbags_messages(bag)[f'{ns}/cmd_vel']] == [
+        float(i) for i in range(5)]
+    assert status == 0
