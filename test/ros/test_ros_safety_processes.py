@@ -412,3 +412,37 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
     # the other source gone: after its dispute ends the controller drives again
     moving(executor, tap)
     assert 'agree again' in output(controller)
+
+
+def test_a_controller_stalled_on_fast_simulated_time_sees_one_source_of_joint_states(
+        watch, processes):
+    """FAILS TODAY (a known defect, no fix yet): one honest base, simulated time at 3x real
+    time, the controller process stalled five times (SIGSTOP 0.05-0.3 s, as a loaded
+    machine or a debugger does).  After a stall the base's newest joint_states can be
+    taken before the newest /clock: judged by the node clock of before the stall, the
+    wheels seem to have moved the stall's worth of simulated time in no time, and the
+    message is refused; two such within a second are a dispute (ERROR "a second source?",
+    rest commanded) with no second source at all.  Measured: 6 refusals and the dispute
+    ERROR (at real time 1.0: 1 refusal in seven stalls).  The rule needs a receive time
+    that does not lag the message (the stamp, say, bounded), not the node clock alone.
+    """
+    executor, tap = watch
+    controller = processes('icm_controller', *PARAMS, '-p', 'use_sim_time:=true')
+    processes('fake_base', *PARAMS, '-p', 'publish_clock:=true',
+              '-p', 'real_time_factor:=3.0')
+    tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.8, 0.0, 0.4))
+    moving(executor, tap)
+    for pause in (0.05, 0.12, 0.2, 0.3, 0.1):
+        spin_for(executor, 1.0)
+        os.kill(controller.pid, signal.SIGSTOP)
+        time.sleep(pause)                       # the controller is stopped: nothing to wait for
+        os.kill(controller.pid, signal.SIGCONT)
+    spin_for(executor, 1.5)
+    found = statuses(tap, '/icm_controller: ICM control')
+    assert found and 'Traceback' not in output(controller)
+    refused = int(found[-1][3]['disagreeing_joint_states'])
+    disputes = [message for _, level, message, _ in found
+                if level == ERROR and 'second source' in message]
+    print(f'{refused} of the one base\'s joint_states refused; {len(disputes)} dispute '
+          f'statuses')
+    assert refused == 0 and not disputes
