@@ -44,6 +44,7 @@ class JointFeedback:
         self._rate: list[float] = []
         self._accel: list[float] = []
         self._hold_ns = 0
+        self._stamp_ns = [-1] * len(self.names)     # header stamp of each joint's last one
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
         #: steady clock (ns) of the last two refusals (-1: none)
@@ -66,6 +67,13 @@ class JointFeedback:
         it says (a restarted base); such a jump is counted in :attr:`jumps`.  While
         messages are refused again and again the measurement is in dispute
         (:meth:`disputed`).
+
+        The time between is the node clock's, or the messages' own header stamps' when
+        they are further apart: after a stall of the reader on simulated time the newest
+        joint_states can be taken before the newest /clock, and the node clock lags the
+        motion they carry.  A later stamp only ever widens the bound for the one source
+        that sends it; a second source's messages, interleaved, are stamped close to the
+        first's (or not at all) and still refused.
         """
         n = self._n
         m = len(self.names) - n
@@ -89,11 +97,13 @@ class JointFeedback:
         return np.array(self._received_ns, dtype=np.int64)
 
     def update_values(self, names: tuple[str, ...], position: Sequence[float],
-                      velocity: Sequence[float], now_ns: int) -> bool:
+                      velocity: Sequence[float], now_ns: int,
+                      stamp_ns: int | None = None) -> bool:
         """Take a message's names and values (sequences of floats); as :meth:`update`.
 
         Which message entry goes to which wheel joint is worked out once per tuple of names
-        (a repeated name: its last entry counts, as in a dict).
+        (a repeated name: its last entry counts, as in a dict).  ``stamp_ns``: the
+        message's header stamp (None or 0: none), see :meth:`limit`.
         """
         pairs = self._pairs.get(names)
         if pairs is None:
@@ -112,7 +122,7 @@ class JointFeedback:
         if self._rate:
             jumped = False
             for i, k in pairs:
-                if not self._plausible(i, position[k], velocity[k], now_ns):
+                if not self._plausible(i, position[k], velocity[k], now_ns, stamp_ns):
                     if 0 <= now_ns - rec[i] < self._hold_ns:
                         self.disagreeing += 1
                         self.disagreed_wall_ns = [self.disagreed_wall_ns[1], wall_ns]
@@ -120,21 +130,28 @@ class JointFeedback:
                     jumped = True
             if jumped:
                 self.jumps += 1
+        stamps = self._stamp_ns
         for i, k in pairs:
             pos[i] = position[k]
             vel[i] = velocity[k]
             rec[i] = now_ns
             wall[i] = wall_ns
+            stamps[i] = stamp_ns or -1
         if not self._complete:
             self._complete = min(rec) >= 0
         return True
 
-    def _plausible(self, i: int, position: float, velocity: float, now_ns: int) -> bool:
+    def _plausible(self, i: int, position: float, velocity: float, now_ns: int,
+                   stamp_ns: int | None) -> bool:
         """Return whether joint ``i`` can have moved to these values since its last ones."""
         last = self._received_ns[i]
         if last < 0:
             return True
-        dt = max(now_ns - last, 0) * 1e-9 + SLACK_S
+        elapsed = max(now_ns - last, 0)
+        before = self._stamp_ns[i]
+        if stamp_ns and before > 0 and stamp_ns > before:
+            elapsed = max(elapsed, stamp_ns - before)
+        dt = elapsed * 1e-9 + SLACK_S
         rate, accel = self._rate[i], self._accel[i]
         was = self._velocity[i]
         step = (position - self._position[i] + math.pi) % (2.0 * math.pi) - math.pi

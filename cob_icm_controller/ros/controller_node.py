@@ -81,6 +81,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from .. import cdr
 from ..core.arbitration import Source, select_source
 from ..core.base import WheelCommand
 from ..core.feedback import JointFeedback
@@ -280,7 +281,7 @@ class IcmControllerNode(Node):
             # it would read as half a second old at the first cycle (a spurious "lost")
             return
         refused = self.feedback.disagreeing
-        self.feedback.update_values(names, position, velocity, now_ns)
+        self.feedback.update_values(names, position, velocity, now_ns, cdr.read_stamp(raw))
         if self.feedback.disagreeing == refused:     # (a refused one moves no odometry)
             self.odometry_output.measure(raw, self.feedback, now_ns)
 

@@ -1,5 +1,6 @@
 """Joint feedback: partial JointStates merged by joint name, their age and staleness."""
 
+import copy
 import math
 import time
 
@@ -192,3 +193,19 @@ def test_a_wheel_above_a_lowered_rate_limit_brakes_to_it_and_is_not_refused(peri
     assert feedback.disagreeing == 0
     # the lowered limits still refuse a second source: zeros beside the base at 4 rad/s
     assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + MS)
+
+
+def test_a_later_stamp_widens_the_bound_for_the_source_that_sends_it():
+    """On simulated time after a stall the node clock can lag: the stamps tell the time."""
+    feedback = _limited()
+    names = STEER + DRIVE
+    assert feedback.update_values(names, [0.3, -0.3, 40.0, 42.0], [0.0, 0.0, 2.0, 2.0], 0,
+                                  5_000 * MS)
+    # 0.3 s of the base's time later, the node clock 1 ms on: 6 rad/s more, within 20 rad/s^2
+    moved = ([0.3, -0.3, 41.2, 43.2], [0.0, 0.0, 8.0, 8.0])
+    assert not copy.deepcopy(feedback).update_values(names, *moved, MS)      # no stamp
+    assert feedback.update_values(names, *moved, MS, 5_300 * MS)
+    # a second source stamped close to the first (or not at all) is still refused
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 2 * MS, 5_301 * MS)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 3 * MS, None)
+    assert feedback.disagreeing == 2

@@ -416,15 +416,12 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
 
 def test_a_controller_stalled_on_fast_simulated_time_sees_one_source_of_joint_states(
         watch, processes):
-    """FAILS TODAY (a known defect, no fix yet): one honest base, simulated time at 3x real
-    time, the controller process stalled five times (SIGSTOP 0.05-0.3 s, as a loaded
-    machine or a debugger does).  After a stall the base's newest joint_states can be
-    taken before the newest /clock: judged by the node clock of before the stall, the
-    wheels seem to have moved the stall's worth of simulated time in no time, and the
-    message is refused; two such within a second are a dispute (ERROR "a second source?",
-    rest commanded) with no second source at all.  Measured: 6 refusals and the dispute
-    ERROR (at real time 1.0: 1 refusal in seven stalls).  The rule needs a receive time
-    that does not lag the message (the stamp, say, bounded), not the node clock alone.
+    """One honest base, simulated time at 3x real time, the controller process stalled
+    five times (SIGSTOP 0.05-0.3 s, as a loaded machine or a debugger does).  After a stall
+    the base's newest joint_states can be taken before the newest /clock: judged by the
+    node clock alone, the wheels seem to have moved the stall's worth of simulated time in
+    no time.  Their stamps tell the time between: none is refused, no dispute.  (Judged
+    by the node clock alone: 3-7 refusals, and in some runs a dispute ERROR.)
     """
     executor, tap = watch
     controller = processes('icm_controller', *PARAMS, '-p', 'use_sim_time:=true')
