@@ -416,8 +416,9 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
 
 def test_a_controller_stalled_on_fast_simulated_time_sees_one_source_of_joint_states(
         watch, processes):
-    """One honest base, simulated time at 3x real time, the controller process stalled
-    five times (SIGSTOP 0.05-0.3 s, as a loaded machine or a debugger does).  After a stall
+    """One honest base on simulated time at 3x real time, the controller stalled 5 times.
+
+    The stalls: SIGSTOP 0.05-0.3 s, as a loaded machine or a debugger does.  After a stall
     the base's newest joint_states can be taken before the newest /clock: judged by the
     node clock alone, the wheels seem to have moved the stall's worth of simulated time in
     no time.  Their stamps tell the time between: none is refused, no dispute.  (Judged
