@@ -309,10 +309,12 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     pub = tap.create_publisher(JointState, 'joint_states', 10)
     flood = tap.create_timer(0.1, lambda: pub.publish(raw))
     spin_for(executor, 1.0)
-    t0, n0 = time.monotonic(), len(tap.got['wheel_commands'])
+    n0 = len(tap.got['wheel_commands'])
     spin_for(executor, 4.0)
-    rate = (len(tap.got['wheel_commands']) - n0) / (time.monotonic() - t0)
+    # the controller's cycles by its commands' own stamps: this process, busy sending the
+    # flood, receives them late and in bursts, so its receive count would measure itself
     stamps = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands'][n0:]]
+    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
     gap = max(np.diff(stamps)) * 1e-9
     tap.destroy_timer(flood)
     print(f'{rate:.2f} commands/s under 100 000-name JointStates at 10 Hz, largest gap '
