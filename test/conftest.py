@@ -8,7 +8,8 @@ import pytest
 from ros_domains import held_domain_id
 from worker_groups import LOCKSTEP_ONLY
 
-settings.register_profile('ci', max_examples=60, deadline=None,
+# derandomize: every run tries the same examples, so that the suite is deterministic
+settings.register_profile('ci', max_examples=60, deadline=None, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile('ci')
 

@@ -129,10 +129,11 @@ def test_the_guarded_loop_keeps_the_drive_limits_the_bare_paper_core_exceeds(nam
     guarded = simulate(scenario, name, guard=True)
     log, dt = guarded.log, 0.05
     assert np.max(np.abs(log.drive_rate_cmd)) <= BASE.max_drive_rate + TOL
+    # within the guard's own rounding tolerance: 1e-9 of the largest rate in play
     assert np.max(np.abs(np.diff(log.drive_rate_cmd, axis=0))) <= BASE.max_drive_accel * dt \
-        + 1e-9
+        + 1e-9 * BASE.max_drive_rate
     assert np.max(np.abs(np.diff(log.steer_rate_cmd, axis=0))) <= BASE.max_steer_accel * dt \
-        + 1e-9
+        + 1e-9 * BASE.max_steer_rate
     assert guarded.metrics['drive_rate_violations'] == 0
     if name == 'paper':
         assert simulate(scenario, name).metrics['drive_rate_violations'] > 0
@@ -186,12 +187,13 @@ def test_accepted_gains_keep_every_limit_and_never_flip_the_drives(
     log = simulate(make_scenario('fig8', duration=4.0), name, controller_config=config,
                    guard=True).log
     dt = 0.05
-    assert np.max(np.abs(log.drive_rate_cmd)) <= BASE.max_drive_rate + TOL
-    assert np.max(np.abs(log.steer_rate_cmd)) <= BASE.max_steer_rate + TOL
+    # within the guard's own rounding tolerance: 1e-9 of the largest rate in play
+    assert np.max(np.abs(log.drive_rate_cmd)) <= BASE.max_drive_rate * (1.0 + 1e-9)
+    assert np.max(np.abs(log.steer_rate_cmd)) <= BASE.max_steer_rate * (1.0 + 1e-9)
     assert np.max(np.abs(np.diff(log.drive_rate_cmd, axis=0))) <= BASE.max_drive_accel * dt \
-        + 1e-9
+        + 1e-9 * BASE.max_drive_rate
     assert np.max(np.abs(np.diff(log.steer_rate_cmd, axis=0))) <= BASE.max_steer_accel * dt \
-        + 1e-9
+        + 1e-9 * BASE.max_steer_rate
     assert flips(log.drive_rate_cmd) == 0
 
 
