@@ -74,7 +74,7 @@ def moving(executor, tap, speed: float = 5.0) -> None:
                  what='joint_states reaching this process')
 
 
-def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0,
+def steps_from_measured(executor, tap, start: int, joints: slice, first_state: int = 0,
                         by_stamp: bool = True, keep=None) -> float:
     """Return the largest difference of the commands from ``start`` on from the wheel states.
 
@@ -84,33 +84,49 @@ def steps_from_measured(tap, start: int, joints: slice, first_state: int = 0,
     the candidates for a command stamped t are the states stamped within the 100 ms before
     t (two controller periods: a state late to the controller, or a late cycle, still falls
     inside).  This process's receive times would mislead there: the two streams reach it
-    with different delays, joint_states by up to seconds under load.  Without
-    ``by_stamp`` (the stamps are not comparable: a foreign /clock) the candidates are the
-    last five joint_states (50 ms of the base's output) this process received before the
-    command.  The closest candidate counts.  Only joint_states from ``first_state`` on
-    are candidates (a restarted base's, not the dead one's), and of those the ones
-    ``keep(msg)`` is true for (default: all); ``joints`` picks the steering or drive rates.
+    with different delays, joint_states by up to seconds under load, so it first waits
+    until the states have caught up with the last command.  A command with no state in
+    its 100 ms (the base starved for longer) had no fresh measurement, and the guard held
+    it to the previous command instead: it is left out here, and at most a fifth of them
+    may be.  Without ``by_stamp`` (the stamps are not comparable: a foreign /clock) the
+    candidates are the last five joint_states (50 ms of the base's output) this process
+    received before the command.  The closest candidate counts.  Only joint_states from
+    ``first_state`` on are candidates (a restarted base's, not the dead one's), and of
+    those the ones ``keep(msg)`` is true for (default: all); ``joints`` picks the steering
+    or drive rates.
     """
-    got = [m for m in tap.got['joint_states'][first_state:] if keep is None or keep(m)]
+    commands = tap.got['wheel_commands'][start:]
+
+    def kept():
+        return [m for m in tap.got['joint_states'][first_state:] if keep is None or keep(m)]
+    if by_stamp:
+        last = convert.stamp_ns(commands[-1].header.stamp)
+        wait_for(executor, lambda: any(convert.stamp_ns(m.header.stamp) >= last
+                                       for m in kept()[-20:]),
+                 timeout=10.0, what='joint_states up to the last command')
+    got = kept()
     if by_stamp:
         js_t = np.array([convert.stamp_ns(m.header.stamp) for m in got])
-        cmd_t = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands']]
+        cmd_t = [convert.stamp_ns(m.header.stamp) for m in commands]
     else:
         js_t = np.array([t for t, m in zip(tap.log_ns['joint_states'][first_state:],
                                            tap.got['joint_states'][first_state:])
                          if keep is None or keep(m)])
-        cmd_t = tap.log_ns['wheel_commands']
+        cmd_t = tap.log_ns['wheel_commands'][start:]
     order = np.argsort(js_t, kind='stable')
     js_t = js_t[order]
     states = [np.array(got[i].velocity)[joints] for i in order]
-    worst = 0.0
-    for t, msg in zip(cmd_t[start:], tap.got['wheel_commands'][start:]):
+    worst, unmeasured = 0.0, 0
+    for t, msg in zip(cmd_t, commands):
         rates = np.array(msg.points[0].velocities)[joints]
         hi = int(np.searchsorted(js_t, t, 'right'))
         lo = int(np.searchsorted(js_t, t - 100_000_000)) if by_stamp else max(0, hi - 5)
         if hi == lo:
-            raise AssertionError(f'no joint_states before the command at {t * 1e-9:.3f} s')
+            unmeasured += 1
+            continue
         worst = max(worst, min(float(np.max(np.abs(rates - states[i]))) for i in range(lo, hi)))
+    assert unmeasured <= len(commands) / 5, \
+        f'{unmeasured} of {len(commands)} commands without joint_states in the 100 ms before'
     return worst
 
 
@@ -145,8 +161,8 @@ def test_a_frozen_controller_resumes_from_the_braked_wheels_not_its_belief(watch
     # every command after the resume: within the acceleration limits of the measured
     # wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    worst = steps_from_measured(tap, n, DRIVE)
-    worst_steer = steps_from_measured(tap, n, STEER)
+    worst = steps_from_measured(executor, tap, n, DRIVE)
+    worst_steer = steps_from_measured(executor, tap, n, STEER)
     assert worst_steer <= BASE.max_steer_accel * (0.05 + DEFAULT_LAG) + 2.5
     first = drive_rates(tap.got['wheel_commands'][n])
     print(f'first command after the resume {np.max(np.abs(first)):.3f} rad/s; largest step '
@@ -290,7 +306,7 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     spin_for(executor, 0.5)
     # throughout: every command within the drive acceleration of the measured wheel states
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    worst = steps_from_measured(tap, n, DRIVE, by_stamp=False)
+    worst = steps_from_measured(executor, tap, n, DRIVE, by_stamp=False)
     print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
           f'step from the measured drive rates {worst:.3f} rad/s')
     assert worst <= reach
@@ -345,7 +361,7 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     n = first_stamped_after(tap.got['wheel_commands'], t_back)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
              what='40 commands to the new base')
-    worst = steps_from_measured(tap, n, DRIVE, first_state=n_js)
+    worst = steps_from_measured(executor, tap, n, DRIVE, first_state=n_js)
     print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s')
     assert worst <= BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     assert 'Traceback' not in output(controller)
@@ -402,7 +418,7 @@ def test_a_second_source_of_joint_states_brings_the_base_to_rest_smoothly_and_is
     n = first_stamped_after(tap.got['wheel_commands'], started_ns)
     base_only = lambda m: len(m.velocity) > 0                # noqa: E731 - fake_base's
     reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
-    worst = steps_from_measured(tap, n, DRIVE, keep=base_only)
+    worst = steps_from_measured(executor, tap, n, DRIVE, keep=base_only)
     print(f'{len(tap.got["wheel_commands"]) - n} commands beside a second joint_states '
           f'source; largest step from the base\'s drive rates {worst:.3f} rad/s')
     assert worst <= reach                    # unguarded against the zeros: 6.96 rad/s
