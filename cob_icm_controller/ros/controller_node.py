@@ -81,7 +81,6 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .. import cdr
 from ..core.arbitration import Source, select_source
 from ..core.base import WheelCommand
 from ..core.feedback import JointFeedback
@@ -92,7 +91,7 @@ from .controller_settings import ControllerSettings, build_settings
 from .cycle_log import CycleLog, guard_command
 from .diagnostics import NodeDiagnostics
 from .forward import DRIVE_TOPIC, STEER_TOPIC, ForwardOutput, output_mode
-from .odometry import OdometryOutput
+from .odometry import OdometryOutput, header_stamp_ns
 from .params import CONTROLLER, ParameterGuard, build_or_raise, declared_settings
 from .runtime import QOS, LogThrottle, parameter_list, run_main
 from .scene import SceneOutput
@@ -280,10 +279,11 @@ class IcmControllerNode(Node):
             # joint_states before its /clock): the receive time is unknown, and stamped 0
             # it would read as half a second old at the first cycle (a spurious "lost")
             return
+        stamp = header_stamp_ns(raw)
         refused = self.feedback.disagreeing
-        self.feedback.update_values(names, position, velocity, now_ns, cdr.read_stamp(raw))
+        self.feedback.update_values(names, position, velocity, now_ns, stamp)
         if self.feedback.disagreeing == refused:     # (a refused one moves no odometry)
-            self.odometry_output.measure(raw, self.feedback, now_ns)
+            self.odometry_output.measure(stamp, self.feedback, now_ns)
 
     def _on_cycle(self) -> None:
         now_ns = self._now_ns()

@@ -83,11 +83,13 @@ class OdometryOutput:
             self.tf_static_pub.publish(TFMessage(transforms=transform_msgs(
                 fixed_transforms(base, base_frame), 0)))
 
-    def measure(self, raw: bytes, feedback, now_ns: int) -> None:
-        """Integrate the wheel states after a joint_states message (stamp: its header's)."""
+    def measure(self, stamp: int | None, feedback, now_ns: int) -> None:
+        """Integrate the wheel states after a joint_states message.
+
+        ``stamp``: its header stamp (:func:`header_stamp_ns`; None: none, ``now_ns`` counts).
+        """
         if not feedback.complete:
             return
-        stamp = header_stamp_ns(raw)
         # the feedback's own lists (positions, velocities: steer joints, then drive joints):
         # no arrays built at the joint_states rate
         n = len(feedback.names) // 2
