@@ -53,14 +53,18 @@ class Tap(Node):
         self.got = {topic: [] for topic in watch}
         self.log_ns = {topic: [] for topic in watch}
         self._pubs = {}
-        self._subs = [self.create_subscription(msg_type, topic, self._keeper(topic), QOS)
-                      for topic, msg_type in watch.items()]
+        self._subs = {topic: self.create_subscription(msg_type, topic, self._keeper(topic), QOS)
+                      for topic, msg_type in watch.items()}
 
     def _keeper(self, topic):
         def keep(msg):
             self.got[topic].append(msg)
             self.log_ns[topic].append(self.get_clock().now().nanoseconds)
         return keep
+
+    def unwatch(self, topic: str) -> None:
+        """Stop taking ``topic`` (what was kept stays in self.got)."""
+        self.destroy_subscription(self._subs.pop(topic))
 
     def publish(self, topic: str, msg) -> None:
         """Publish ``msg`` on ``topic`` (a publisher is created on first use)."""

@@ -373,7 +373,12 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
           f'{cycles} cycles ({cycles / elapsed:.1f} Hz), rss {rss0 >> 20} -> {rss_mid >> 20} '
           f'-> {rss_bytes() >> 20} MiB')
     assert min(rate) > 2000.0                                 # several kHz each
-    assert cycles >= 0.9 * 20.0 * elapsed                      # the control rate held
+    # the control rate held: a starved loop runs at a few Hz (the EventsExecutor without
+    # run_main's TimerKeeper: 2.5 Hz). Not 90 %: this one process is at a whole core under
+    # the flood (the executor alone 0.64 of a core with no flood: four nodes, the base at
+    # 100 Hz, a wait set rebuilt per callback), so a busy neighbour on the other core of
+    # two costs it cycles (15.5 Hz once, in a whole-suite run)
+    assert cycles >= 0.7 * 20.0 * elapsed
     assert rss_bytes() - rss_mid < 20 << 20                    # no per-message growth
     assert len(fake.plant._pending) <= 2
     wait_for(executor, lambda: len(tap.got['diagnostics']) >= 2, what='diagnostics')

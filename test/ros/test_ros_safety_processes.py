@@ -322,6 +322,9 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     big = JointState(name=[f'joint_{i}' for i in range(100_000)],
                      position=[0.0] * 100_000)
     raw = serialize_message(big)
+    # this process neither decodes nor keeps the flood (28 ms and 8 MB of Python objects a
+    # message): its load on the two cores would be the test's, not the controller's
+    tap.unwatch('joint_states')
     pub = tap.create_publisher(JointState, 'joint_states', 10)
     flood = tap.create_timer(0.1, lambda: pub.publish(raw))
     spin_for(executor, 1.0)
@@ -335,10 +338,12 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     tap.destroy_timer(flood)
     print(f'{rate:.2f} commands/s under 100 000-name JointStates at 10 Hz, largest gap '
           f'{gap:.3f} s ({len(raw)} bytes each)')
-    assert 18.0 <= rate <= 22.0                  # 20 Hz within 10 %
-    # no starved loop (unguarded it left 0.49-0.63 s gaps): at most one cycle late or
-    # missing; 24 MB/s of refused messages still pass through DDS on the same two cores
-    assert gap < 0.15
+    # no starved loop: unguarded (decoding every message) it left 0.49-0.63 s gaps; guarded,
+    # gaps of one missed cycle (0.085 s) with two CPU burners beside it. The bounds leave
+    # room for a busy neighbour: 24 MB/s of refused messages still pass through DDS in the
+    # controller's process, on the same two cores
+    assert 16.0 <= rate <= 22.0                  # 20 Hz within 20 %
+    assert gap < 0.3
     assert 'not read' in output(controller)
 
 
