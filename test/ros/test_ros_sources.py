@@ -113,9 +113,13 @@ def test_a_stamp_older_than_the_timeout_does_not_drive_a_zero_stamp_does(context
     node = sender(contexts[0][1], 'nav_stamped')
     pub = node.create_publisher(TwistStamped, 'cmd_vel/nav', QOS)
     # 0.6 s older than the controller's own clock says now (the rig's time can be ahead of
-    # it by some steps on a loaded machine, and would make the stamp look younger)
+    # it by some steps on a loaded machine, and would make the stamp look younger); none
+    # before that clock passes 0.6 s, whose stamp would be 0, which means "now"
     ctrl_ns = lambda: r.ctrl.get_clock().now().nanoseconds                           # noqa
-    old = lambda t: pub.publish(stamped(ctrl_ns() - 600_000_000)) if t % MS50 == 0 else None  # noqa
+
+    def old(t):
+        if t % MS50 == 0 and ctrl_ns() > 700_000_000:
+            pub.publish(stamped(ctrl_ns() - 600_000_000))
     run_until(r, lambda: r.ctrl.inputs.types['cmd_vel/nav'] == 'TwistStamped'
               and r.ctrl.sources[2].received > 20, old, what='stamped messages taken')
     assert r.ctrl.active is None                     # 0.6 s old: never fresh
