@@ -384,7 +384,10 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
     wait_for(executor, lambda: len(tap.got['diagnostics']) >= 2, what='diagnostics')
     _, _, values = diag(tap.got['diagnostics'][-1])
     assert int(values['rejected_twists']) > 0 and int(values['rejected_joint_states']) > 0
-    assert int(values['limited_twists']) > 0
+    # the huge finite Twists were scaled, not refused; unless the flood crowded the base's own
+    # joint_states out of the controller's queue (a process short of CPU: once, beside two
+    # CPU burners), when it commands rest and takes no Twist, as it should
+    assert int(values['limited_twists']) > 0 or ctrl.feedback_losses > 0
     assert fake.commands_refused > 0 and joy_node.refused > 0
     rate = np.array([m.points[0].velocities for m in tap.got['wheel_commands'] if m.points])
     assert np.all(np.isfinite(rate))
