@@ -283,6 +283,10 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
              what='the missing /clock said')
     print(f'missing /clock said {time.monotonic() - t0:.3f} s after the node was up')
     assert time.monotonic() - t0 < 2.0
+    # the diagnostics say it too, once they reach this process at all (discovery of a new
+    # process takes seconds on a loaded machine; the time to say it is the log's, above)
+    wait_for(executor, lambda: statuses(tap, '/icm_controller: ICM control'), timeout=20.0,
+             what='diagnostics from the controller')
     wait_for(executor, lambda: any(level == ERROR and 'not advanced' in message for
                                    _, level, message, _ in
                                    statuses(tap, '/icm_controller: ICM control')),
@@ -294,6 +298,9 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     moving(executor, tap)
     n = len(tap.got['wheel_commands'])
     foreign = tap.create_publisher(Clock, '/clock', 10)
+    # the time to say it is counted from when the controller can hear the foreign clock
+    wait_for(executor, lambda: foreign.get_subscription_count() >= 1, timeout=20.0,
+             what='the controller subscribed to the foreign /clock')
     t1 = time.monotonic()
     timer = tap.create_timer(0.1, lambda: foreign.publish(Clock()))
     wait_for(executor, lambda: 'publishers on /clock' in output(controller)
