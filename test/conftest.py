@@ -33,7 +33,8 @@ def pytest_collection_modifyitems(config, items):
     group = pytest.mark.xdist_group('wall_clock')
     timed, others = [], []
     for item in items:
-        ros = item.path.parent.name == 'ros' and item.path.name not in LOCKSTEP_ONLY
+        ros = item.path.parent.name == 'ros' and item.path.name not in LOCKSTEP_ONLY \
+            and not item.get_closest_marker('lockstep')
         if ros or item.get_closest_marker('multiprocess') or \
                 item.get_closest_marker('wall_clock'):
             item.add_marker(group)

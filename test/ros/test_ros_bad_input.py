@@ -175,6 +175,7 @@ def test_a_steady_stream_of_twists_beyond_the_limits_is_logged_once_then_counted
     assert capfd.readouterr().err.count("cmd_vel: Twist beyond the base's limits") == 1
 
 
+@pytest.mark.lockstep
 def test_zero_and_subnormal_twists_stop_the_base_keeping_its_steering(rig):
     r = rig(WATCH)
     now = {'twist': (0.2, 0.2, 0.0)}
@@ -431,6 +432,7 @@ NODES = [(IcmControllerNode, 'icm_controller', CONTROLLER, ('k_p', 3.0)),
          (FakeBaseNode, 'fake_base', FAKE_BASE, ('delay', 0.02))]
 
 
+@pytest.mark.lockstep
 @pytest.mark.parametrize('make, section, specs, good', NODES, ids=['controller', 'fake_base'])
 def test_every_parameter_refuses_bad_values_at_start_and_at_run_time(
         context, make, section, specs, good):

@@ -45,6 +45,7 @@ def every_cycle(tap: Tap, commands: dict):
     return publish
 
 
+@pytest.mark.lockstep
 @pytest.mark.parametrize('rate_hz', [20.0, 12.5])
 def test_set_points_come_at_the_configured_rate_counted_on_simulated_time(rig, rate_hz):
     r = rig(WATCH, controller={'rate_hz': rate_hz})
@@ -61,6 +62,7 @@ def test_set_points_come_at_the_configured_rate_counted_on_simulated_time(rig, r
     assert len(point.positions) == len(point.velocities) == len(point.accelerations) == 8
 
 
+@pytest.mark.lockstep
 def test_rate_change_at_runtime_takes_effect_on_the_next_cycles(rig):
     r = rig(WATCH)
     r.run_for(0.5)
@@ -101,6 +103,7 @@ def test_waits_for_joint_states_then_starts_from_them_without_a_jump(context, ex
     assert level == DiagnosticStatus.OK
 
 
+@pytest.mark.lockstep
 def test_starts_from_non_zero_measured_angles_of_the_fake_base(rig):
     model = BaseModel(BASE)
     u = model.axis_direction(-2.0, -0.9)
@@ -120,6 +123,7 @@ def test_starts_from_non_zero_measured_angles_of_the_fake_base(rig):
     assert np.max(np.abs(positions[-1] - steer)) > 0.1       # and it did steer to the command
 
 
+@pytest.mark.lockstep
 def test_highest_priority_fresh_source_wins_and_each_times_out_in_turn(rig):
     r = rig(WATCH)
     twists = {'cmd_vel/joy': (0.1, 0.0, 0.0), 'cmd_vel/arm': (0.0, 0.1, 0.0),
@@ -150,6 +154,7 @@ def test_highest_priority_fresh_source_wins_and_each_times_out_in_turn(rig):
     assert (last.linear.x, last.linear.y, last.angular.z) == (0.0, 0.0, 0.0)
 
 
+@pytest.mark.lockstep
 def test_ramps_down_to_rest_within_limits_after_the_command_timeout(rig):
     r = rig(WATCH)
     commands = {'cmd_vel': (0.3, 0.3, 0.2)}      # diagonal and turning: phi, theta not 0
@@ -191,6 +196,7 @@ def test_ramps_down_to_rest_within_limits_after_the_command_timeout(rig):
 @pytest.mark.parametrize('twist, direction', [
     ((0.3, 0.0, 0.0), 'forward'), ((0.0, 0.3, 0.0), 'strafe left'),
     ((0.0, 0.0, 0.6), 'rotate in place'), ((-0.2, -0.2, 0.0), 'diagonal back right')])
+@pytest.mark.lockstep
 def test_odometry_moves_the_way_the_command_says(rig, twist, direction):
     r = rig(WATCH)
     commands = {'cmd_vel/nav': twist}
@@ -238,6 +244,7 @@ def test_non_finite_twist_is_refused_whole_counted_and_logged_at_most_once_a_sec
     assert 1 <= logged <= 1 + math.ceil(wall)
 
 
+@pytest.mark.lockstep
 def test_stale_joint_states_are_reported_in_diagnostics(rig):
     # the controller listens on a relay the test feeds from the fake base, then cuts
     r = rig({**WATCH, 'joint_states': JointState},
@@ -304,6 +311,7 @@ def test_close_ramps_the_base_to_rest_within_limits(rig):
     assert np.all(np.abs(np.diff(pos, axis=0)) <= rate * 0.05 * 1.05 + 1e-6)
 
 
+@pytest.mark.lockstep
 def test_a_second_call_of_the_same_cycle_is_refused_and_counted(rig):
     """An executor's late call of a cycle already run (EventsExecutor + TimerKeeper under a
     flood) must not step the core twice: no second command, counted in diagnostics.

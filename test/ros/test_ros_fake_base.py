@@ -50,6 +50,7 @@ def test_integrate_pose_follows_the_arc_of_a_constant_twist():
     np.testing.assert_allclose(pose, [0.0, 0.0, 0.0], atol=1e-9)
 
 
+@pytest.mark.lockstep
 def test_commands_are_mapped_by_joint_name_and_bad_ones_refused(rig):
     r = rig(WATCH, with_controller=False)
     drive = np.array([1.0, 2.0, 3.0, 4.0])
@@ -75,6 +76,7 @@ def test_commands_are_mapped_by_joint_name_and_bad_ones_refused(rig):
     np.testing.assert_allclose(final.steer_rate, 0.0)
 
 
+@pytest.mark.lockstep
 def test_wheels_stop_within_limits_when_commands_stop(rig):
     r = rig(WATCH, with_controller=False)
     cmd = trajectory(JOINTS, [0.0] * 8, [0.0] * 4 + [10.0] * 4)
@@ -95,6 +97,7 @@ def test_wheels_stop_within_limits_when_commands_stop(rig):
     assert stopped == pytest.approx(t_last * 1e-9 + timeout + 0.5, abs=0.021)
 
 
+@pytest.mark.lockstep
 def test_rate_limits_are_enforced(rig):
     r = rig(WATCH, with_controller=False)
 

@@ -116,6 +116,7 @@ def test_joy_maps_axes_with_the_dead_man_and_refuses_short_messages(context, exe
 
 
 # ------------------------------------------------------------------ scenario
+@pytest.mark.lockstep
 def test_scenario_player_publishes_the_scenario_on_simulated_time(rig, context):
     player = ScenarioPlayerNode(context=context, overrides={
         **cob3('scenario_player'), 'use_sim_time': True, 'topic': 'cmd_vel/nav',
