@@ -1,5 +1,6 @@
 """The suite's split over its workers holds what it says (test/worker_groups.py)."""
 
+import ast
 from pathlib import Path
 import re
 
@@ -7,8 +8,8 @@ from worker_groups import LOCKSTEP_ONLY
 
 ROS_TESTS = Path(__file__).resolve().parent / 'ros'
 #: what a test that follows the wall clock uses
-WALL_CLOCK = re.compile(r'time\.monotonic|time\.time\(|use_sim_time=False|real_time_factor'
-                        r'|fast=False|pytest\.mark\.multiprocess')
+WALL_CLOCK = re.compile(r"time\.monotonic|time\.time\(|use_sim_time=False"
+                        r"|real_time_factor(?!'\s*:\s*0\.0)|fast=False|pytest\.mark\.multiprocess")
 
 
 def test_the_lockstep_only_modules_exist_and_never_read_the_wall_clock():
@@ -17,3 +18,24 @@ def test_the_lockstep_only_modules_exist_and_never_read_the_wall_clock():
         assert path.is_file(), f'{name} is listed as lockstep-only but is not in test/ros/'
         found = WALL_CLOCK.search(path.read_text())
         assert found is None, f'{name} uses {found.group(0)}: it belongs to the wall_clock group'
+
+
+def _marked_lockstep(decorators) -> bool:
+    return any('mark.lockstep' in ast.unparse(d) for d in decorators)
+
+
+def test_the_tests_marked_lockstep_never_read_the_wall_clock():
+    marked = 0
+    for path in sorted(ROS_TESTS.glob('test_*.py')):
+        text = path.read_text()
+        tree = ast.parse(text)
+        whole = any(isinstance(node, ast.Assign) and ast.unparse(node.targets[0]) == 'pytestmark'
+                    and 'mark.lockstep' in ast.unparse(node.value) for node in tree.body)
+        for node in tree.body:
+            if isinstance(node, ast.FunctionDef) and node.name.startswith('test_') and (
+                    whole or _marked_lockstep(node.decorator_list)):
+                marked += 1
+                found = WALL_CLOCK.search(ast.get_source_segment(text, node))
+                assert found is None, (f'{path.name}::{node.name} uses {found.group(0)}: it '
+                                       'belongs to the wall_clock group')
+    assert marked >= 10

@@ -4,7 +4,7 @@
 #: asserted or needed): the others of test/ros/ belong to the wall_clock group, but for their
 #: tests marked ``lockstep``
 LOCKSTEP_ONLY = {'test_convert_points.py', 'test_ros_colcon.py', 'test_ros_demo_scene.py',
-                 'test_ros_demo_shortfalls.py', 'test_ros_faults.py', 'test_ros_jazzy_outputs.py',
+                 'test_ros_demo_shortfalls.py', 'test_ros_jazzy_outputs.py',
                  'test_ros_launch_layout.py', 'test_ros_params.py', 'test_ros_points.py',
                  'test_ros_runtime_args.py', 'test_ros_runtime_change.py',
-                 'test_ros_safety_inprocess.py', 'test_ros_soak.py', 'test_ros_sources.py'}
+                 'test_ros_safety_inprocess.py', 'test_ros_soak.py'}

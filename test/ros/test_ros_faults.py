@@ -25,6 +25,8 @@ from cob_icm_controller.ros.lockstep import (
 )
 from ros_testlib import cob3
 
+pytestmark = pytest.mark.lockstep            # simulated time only: beside the wall_clock group
+
 BASE = BaseConfig()
 MODEL = BaseModel(BASE)
 WATCH = {'wheel_commands': JointTrajectory, 'diagnostics': DiagnosticArray,

@@ -21,6 +21,8 @@ from std_msgs.msg import String
 from cob_icm_controller.ros.runtime import QOS
 from ros_testlib import Rig
 
+pytestmark = pytest.mark.lockstep            # simulated time only: beside the wall_clock group
+
 MS50 = 50_000_000
 
 
