@@ -18,6 +18,14 @@ SLACK_S = 0.1
 SLACK_RATE = 0.1
 #: s after a refused message during which the measurement is in dispute
 DISPUTE_S = 1.0
+#: s a message's header stamp may be ahead of the node clock and still widen the bound (see
+#: :meth:`JointFeedback.limit`): a reader stalled on simulated time lags the stamps by the
+#: stall times the real-time factor; a source stamped on another clock (a
+#: joint_state_publisher on the wall clock beside a base on simulated time) is years ahead
+STAMP_LEAD_S = 10.0
+
+
+_STAMP_LEAD_NS = int(STAMP_LEAD_S * 1e9)
 
 
 class JointFeedback:
@@ -73,7 +81,8 @@ class JointFeedback:
         joint_states can be taken before the newest /clock, and the node clock lags the
         motion they carry.  A later stamp only ever widens the bound for the one source
         that sends it; a second source's messages, interleaved, are stamped close to the
-        first's (or not at all) and still refused.
+        first's (or not at all) and still refused, and a stamp more than
+        :data:`STAMP_LEAD_S` ahead of the node clock (another clock's) widens nothing.
         """
         n = self._n
         m = len(self.names) - n
@@ -149,7 +158,7 @@ class JointFeedback:
             return True
         elapsed = max(now_ns - last, 0)
         before = self._stamp_ns[i]
-        if stamp_ns and before > 0 and stamp_ns > before:
+        if stamp_ns and before > 0 and before < stamp_ns <= now_ns + _STAMP_LEAD_NS:
             elapsed = max(elapsed, stamp_ns - before)
         dt = elapsed * 1e-9 + SLACK_S
         rate, accel = self._rate[i], self._accel[i]

@@ -7,7 +7,7 @@ import time
 import numpy as np
 import pytest
 
-from cob_icm_controller.core.feedback import DISPUTE_S, JointFeedback
+from cob_icm_controller.core.feedback import DISPUTE_S, STAMP_LEAD_S, JointFeedback
 
 STEER = ('s0', 's1')
 DRIVE = ('d0', 'd1')
@@ -208,4 +208,28 @@ def test_a_later_stamp_widens_the_bound_for_the_source_that_sends_it():
     # a second source stamped close to the first (or not at all) is still refused
     assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 2 * MS, 5_301 * MS)
     assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, 3 * MS, None)
+    assert feedback.disagreeing == 2
+
+
+def test_a_stamp_on_another_clock_widens_nothing():
+    """A joint_state_publisher on the wall clock beside a base on simulated time: its zeros
+    are stamped years ahead of the base's states, and would otherwise pass any bound.
+    """
+    feedback = _limited()
+    names = STEER + DRIVE
+    t = 100_000 * MS                                    # simulated time: 100 s
+    for k in range(5):
+        t += 10 * MS
+        assert feedback.update_values(names, [0.3, -0.3, 0.08 * k, 0.08 * k],
+                                      [0.0, 0.0, 8.0, 8.0], t, t)
+    wall = 1_797_500_000 * 10**9
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 2 * MS, wall)
+    np.testing.assert_array_equal(feedback.state().drive_rate, [8.0, 8.0])
+    # 8 -> 12 rad/s needs more than the node clock's 1 ms: a stamp ahead of the node clock
+    # by less than the lead tells the time, one ahead by more does not
+    faster = ([0.3, -0.3, 0.5, 0.5], [0.0, 0.0, 12.0, 12.0])
+    now = t + MS
+    lead = int(STAMP_LEAD_S * 1e9)
+    assert copy.deepcopy(feedback).update_values(names, *faster, now, now + lead - 1000 * MS)
+    assert not feedback.update_values(names, *faster, now, now + lead + 1000 * MS)
     assert feedback.disagreeing == 2

@@ -104,9 +104,13 @@ def test_the_source_lock_follows_the_first_source_until_it_falls_silent():
     assert lock.source == '/b@h:3' and not lock.accept('/a@h:1', 650_000_000)
 
 
-def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig):
+@pytest.mark.parametrize('stamped', [False, True], ids=['no stamp', 'wall-clock stamp'])
+def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig, stamped):
     """A single JointState of the wheel joints far from their state (a driver's glitch):
-    refused and counted, not taken as the measurement, and no stop for it.
+    refused and counted, not taken as the measurement, and no stop for it.  Also when it is
+    stamped on the wall clock, years ahead of the base's simulated time (a
+    joint_state_publisher without use_sim_time): a later stamp widens the bound only within
+    a few seconds of the node clock.
     """
     r = rig(WATCH)
 
@@ -117,7 +121,10 @@ def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig):
     r.flush()
     names = list(BASE['steer_joints']) + list(BASE['drive_joints'])
     n = len(r.tap.got['wheel_commands'])
-    r.tap.publish('joint_states', JointState(name=names, position=[0.0] * 8))
+    stray = JointState(name=names, position=[0.0] * 8)
+    if stamped:
+        stray.header.stamp = convert.time_msg(1_797_500_000 * 10**9)     # December 2026
+    r.tap.publish('joint_states', stray)
     r.run_for(2.0, each_step=drive)
     r.flush()
     assert r.ctrl.feedback.disagreeing == 1 and r.ctrl.restarts == 0
