@@ -104,7 +104,7 @@ def test_the_source_lock_follows_the_first_source_until_it_falls_silent():
     assert lock.source == '/b@h:3' and not lock.accept('/a@h:1', 650_000_000)
 
 
-@pytest.mark.parametrize('stamped', [False, True], ids=['no stamp', 'wall-clock stamp'])
+@pytest.mark.parametrize('stamped', [False, True], ids=['unstamped', 'wall_clock_stamp'])
 def test_one_stray_joint_state_is_refused_and_the_base_drives_on(rig, stamped):
     """A single JointState of the wheel joints far from their state (a driver's glitch):
     refused and counted, not taken as the measurement, and no stop for it.  Also when it is
