@@ -74,6 +74,10 @@ def moving(executor, tap, speed: float = 5.0) -> None:
                  what='joint_states reaching this process')
 
 
+#: ns before a command in which the base's states are its candidates (steps_from_measured)
+WINDOW_NS = 250_000_000
+
+
 def steps_from_measured(executor, tap, start: int, joints: slice, first_state: int = 0,
                         by_stamp: bool = True, keep=None) -> float:
     """Return the largest difference of the commands from ``start`` on from the wheel states.
@@ -81,12 +85,15 @@ def steps_from_measured(executor, tap, start: int, joints: slice, first_state: i
     The controller held each command against the joint_states it had received when its
     cycle ran.  ``by_stamp``: the base stamps each joint_states when it publishes it and
     the controller stamps each command with its cycle's time, both on the system clock;
-    the candidates for a command stamped t are the states stamped within the 100 ms before
-    t (two controller periods: a state late to the controller, or a late cycle, still falls
-    inside).  This process's receive times would mislead there: the two streams reach it
+    the candidates for a command stamped t are the states stamped within the 250 ms before
+    t (five controller periods: under load a state can reach the controller more than
+    100 ms after its stamp, and while the base accelerates a command held against it is
+    then rad/s from the newer ones).  What these cases catch is several rad/s from every
+    state in the window (a belief of 8 rad/s against wheels at rest), so it is not hidden.
+    This process's receive times would mislead there: the two streams reach it
     with different delays, joint_states by up to seconds under load, so it first waits
     until the states have caught up with the last command.  A command with no state in
-    its 100 ms (the base starved for longer) had no fresh measurement, and the guard held
+    its 250 ms (the base starved for longer) had no fresh measurement, and the guard held
     it to the previous command instead: it is left out here, and at most a fifth of them
     may be.  Without ``by_stamp`` (the stamps are not comparable: a foreign /clock) the
     candidates are the last five joint_states (50 ms of the base's output) this process
@@ -120,13 +127,13 @@ def steps_from_measured(executor, tap, start: int, joints: slice, first_state: i
     for t, msg in zip(cmd_t, commands):
         rates = np.array(msg.points[0].velocities)[joints]
         hi = int(np.searchsorted(js_t, t, 'right'))
-        lo = int(np.searchsorted(js_t, t - 100_000_000)) if by_stamp else max(0, hi - 5)
+        lo = int(np.searchsorted(js_t, t - WINDOW_NS)) if by_stamp else max(0, hi - 5)
         if hi == lo:
             unmeasured += 1
             continue
         worst = max(worst, min(float(np.max(np.abs(rates - states[i]))) for i in range(lo, hi)))
     assert unmeasured <= len(commands) / 5, \
-        f'{unmeasured} of {len(commands)} commands without joint_states in the 100 ms before'
+        f'{unmeasured} of {len(commands)} commands without joint_states in the 250 ms before'
     return worst
 
 
