@@ -136,14 +136,17 @@ def _ros_context(ros_args: list[str] | None) -> Any:
 
 
 def _shutdown(context: Any, executor: Any) -> None:
-    """Release an executor and its context."""
+    """Release an executor and its context (the bag is finished: a hang here ends the process)."""
     import rclpy
-    if executor is not None:
-        try:
-            executor.shutdown(timeout_sec=0.1)
-        except Exception:       # noqa: BLE001
-            pass
-    rclpy.try_shutdown(context=context)
+
+    from ..ros.runtime import teardown_watchdog
+    with teardown_watchdog():
+        if executor is not None:
+            try:
+                executor.shutdown(timeout_sec=0.1)
+            except Exception:       # noqa: BLE001
+                pass
+        rclpy.try_shutdown(context=context)
 
 
 # -------------------------------------------------------------------------------- record

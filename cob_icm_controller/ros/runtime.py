@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import faulthandler
 import os
 import re
 import signal
@@ -133,6 +135,28 @@ class TimerKeeper:
                     continue
                 self.rescued += 1
                 timer.callback()
+
+
+#: s the middleware's teardown may take once the nodes have done their own closing (the rest
+#: command is out, the bag is finished); past it the process ends, status 1, the threads'
+#: stacks on stderr, rather than hang: Fast DDS can deadlock destroying a participant while
+#: another one leaves (two nodes stopped by one Ctrl-C; the main thread then spins at a
+#: whole core for ever, and no signal but SIGKILL ends it)
+TEARDOWN_S = 5.0
+
+
+@contextlib.contextmanager
+def teardown_watchdog(seconds: float | None = None):
+    """End the process if the block takes longer than ``seconds`` (:data:`TEARDOWN_S`).
+
+    faulthandler's watchdog is a thread of its own, in C: it runs while the main thread is
+    stuck in the middleware holding the GIL, where no Python thread or signal handler could.
+    """
+    faulthandler.dump_traceback_later(TEARDOWN_S if seconds is None else seconds, exit=True)
+    try:
+        yield
+    finally:
+        faulthandler.cancel_dump_traceback_later()
 
 
 class StartupError(CobIcmError):
@@ -489,11 +513,12 @@ def run_main(prog: str, args: Sequence[str] | None,
                         close()
                 except Exception as exc:      # noqa: BLE001 - report, keep shutting down
                     print(f'{prog}: warning: {one_line(exc)}', file=sys.stderr)
-            if executor is not None:
-                executor.shutdown(timeout_sec=0.1)
-            for node in nodes:
-                node.destroy_node()
-            rclpy.try_shutdown(context=context)
+            with teardown_watchdog():
+                if executor is not None:
+                    executor.shutdown(timeout_sec=0.1)
+                for node in nodes:
+                    node.destroy_node()
+                rclpy.try_shutdown(context=context)
         finally:
             for sig, handler in previous.items():
                 signal.signal(sig, handler)

@@ -125,6 +125,36 @@ def test_run_main_runs_until_done(monkeypatch, kind):
     assert made[0].got >= 5 and made[0].closed
 
 
+#: a process whose node's teardown hangs (as Fast DDS can, destroying a participant while
+#: another leaves): run_main with a 1 s teardown limit
+HANGING_TEARDOWN = """
+import time
+from rclpy.node import Node
+from cob_icm_controller.ros import runtime
+
+class Stuck(Node):
+    def __init__(self, context):
+        super().__init__('stuck', context=context, start_parameter_services=False)
+
+    def destroy_node(self):
+        time.sleep(120)
+
+runtime.TEARDOWN_S = 1.0
+print(runtime.run_main('stuck', ['stuck'], lambda context: [Stuck(context)], done=lambda: True))
+"""
+
+
+def test_a_teardown_that_hangs_ends_the_process_after_its_limit():
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, '-c', HANGING_TEARDOWN], capture_output=True,
+                          text=True, timeout=60)
+    took = time.monotonic() - t0
+    print(f'ended {took:.2f} s after start, status {proc.returncode}')
+    assert proc.returncode == 1 and took < 30.0
+    assert 'Timeout (0:00:01)!' in proc.stderr and 'destroy_node' in proc.stderr
+    assert proc.stdout == ''                          # run_main never returned
+
+
 @pytest.mark.parametrize('kind', KINDS)
 @pytest.mark.parametrize('signum', [signal.SIGINT, signal.SIGTERM, signal.SIGHUP])
 def test_run_main_stops_on_a_signal_and_closes_the_nodes(monkeypatch, kind, signum):
