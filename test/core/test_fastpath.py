@@ -28,16 +28,20 @@ angle = st.floats(-math.pi, math.pi)
 theta_value = st.floats(-math.pi / 2, math.pi / 2)
 rate = st.floats(-5.0, 5.0)
 TIGHT = {'rtol': 1e-12, 'atol': 1e-12}
+# a closed loop feeds each step's rounding into the next: over 1 200 steps the float path and
+# numpy's vector kernels (which differ between CPUs) drift apart by some 1e-12; a wrong
+# formula moves a command by far more than this
+LOOP = {'rtol': 1e-9, 'atol': 1e-9}
 
 
-def _same(a, b):
-    assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), **TIGHT)
+def _same(a, b, tolerance=TIGHT):
+    assert_allclose(np.asarray(a, dtype=float), np.asarray(b, dtype=float), **tolerance)
 
 
-def _same_command(a: WheelCommand, b: WheelCommand):
+def _same_command(a: WheelCommand, b: WheelCommand, tolerance=TIGHT):
     for name in ('steer_angle', 'steer_rate', 'steer_accel', 'drive_angle', 'drive_rate',
                  'drive_accel'):
-        _same(getattr(a, name), getattr(b, name))
+        _same(getattr(a, name), getattr(b, name), tolerance)
 
 
 # ------------------------------------------------------------------- helpers vs numpy
@@ -165,7 +169,7 @@ def test_closed_loop_equals_the_numpy_step(controller, layout):
             commands.append(cmd)
         runs.append(commands)
     for a, b in zip(*runs):
-        _same_command(a, b)
+        _same_command(a, b, LOOP)
 
 
 def test_lazy_last_and_debug_behave_like_attributes():

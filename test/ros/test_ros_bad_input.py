@@ -352,6 +352,12 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
             due += period
             stop.wait(max(0.0, due - time.monotonic()))
     threads = [threading.Thread(target=flood, args=(k,)) for k in range(len(floods))]
+    # the control rate of this process without the flood, just before it: a loaded machine
+    # slows both, the flood alone is what the comparison sees
+    calm0, t_calm = ctrl.cycles, time.monotonic()
+    while time.monotonic() < t_calm + 1.0:
+        executor.spin_once(timeout_sec=0.01)
+    calm_rate = (ctrl.cycles - calm0) / (time.monotonic() - t_calm)
     cycles0, rss0 = ctrl.cycles, rss_bytes()
     t0 = time.monotonic()
     for th in threads:
@@ -371,15 +377,13 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
     cycles = ctrl.cycles - cycles0
     rate = [n / elapsed for n in sent]
     print(f'flood: {elapsed:.2f} s, sent/s per thread {[round(x) for x in rate]}, '
-          f'{cycles} cycles ({cycles / elapsed:.1f} Hz), rss {rss0 >> 20} -> {rss_mid >> 20} '
-          f'-> {rss_bytes() >> 20} MiB')
+          f'{cycles} cycles ({cycles / elapsed:.1f} Hz, {calm_rate:.1f} Hz before), '
+          f'rss {rss0 >> 20} -> {rss_mid >> 20} -> {rss_bytes() >> 20} MiB')
     assert min(rate) > 2000.0                                 # several kHz each
     # the control rate held: a starved loop runs at a few Hz (the EventsExecutor without
-    # run_main's TimerKeeper: 2.5 Hz). Not 90 %: this one process is at a whole core under
-    # the flood (the executor alone 0.64 of a core with no flood: four nodes, the base at
-    # 100 Hz, a wait set rebuilt per callback), so a busy neighbour on the other core of
-    # two costs it cycles (15.5 Hz once, in a whole-suite run)
-    assert cycles >= 0.7 * 20.0 * elapsed
+    # run_main's TimerKeeper: 2.5 Hz). Not 90 % of the calm rate: the flood's three
+    # threads share this process's interpreter with the four nodes
+    assert cycles >= 0.6 * calm_rate * elapsed
     assert rss_bytes() - rss_mid < 20 << 20                    # no per-message growth
     assert len(fake.plant._pending) <= 2
     wait_for(executor, lambda: len(tap.got['diagnostics']) >= 2, what='diagnostics')
@@ -389,7 +393,9 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
     # joint_states out of the controller's queue (a process short of CPU: once, beside two
     # CPU burners), when it commands rest and takes no Twist, as it should
     assert int(values['limited_twists']) > 0 or ctrl.feedback_losses > 0
-    assert fake.commands_refused > 0 and joy_node.refused > 0
+    # the flood's empty trajectories are refused: as another source while the controller's
+    # commands keep the base's source lock, as malformed if they ever take it
+    assert fake.commands_refused + fake._source_lock.refused > 0 and joy_node.refused > 0
     rate = np.array([m.points[0].velocities for m in tap.got['wheel_commands'] if m.points])
     assert np.all(np.isfinite(rate))
     assert np.max(np.abs(rate[:, 4:])) <= BASE.max_drive_rate * (1 + COMMAND_SLACK)

@@ -90,10 +90,10 @@ def joystick(ros_domain_id):
 
 @pytest.fixture
 def foreign_clock(ros_domain_id):
-    """Publish /clock = 0 (a simulation just starting) at 2 Hz on a domain of this test's own."""
+    """Publish /clock = 0 (a simulation just starting) at 10 Hz on a domain of this test's own."""
     def make(node):
         pub = node.create_publisher(Clock, '/clock', QOS)
-        node.create_timer(0.5, lambda: pub.publish(Clock()))
+        node.create_timer(0.1, lambda: pub.publish(Clock()))
     yield from _foreign(ros_domain_id, 'foreign_sim', make)
 
 
@@ -111,16 +111,16 @@ def _demo(tmp_path, domain_id: int, discovery: str | None, duration: float = 10.
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _exposed(tmp_path, domain_id: int, reached) -> dict:
-    """Run the demo open to the subnet until ``reached(metrics)``, at most three times.
+def _exposed(tmp_path, domain_id: int, reached, durations=(10.0, 10.0, 10.0)) -> dict:
+    """Run the demo open to the subnet until ``reached(metrics)``, once per duration.
 
-    Discovery takes its time on a loaded machine, and a 10 s fig8 demo runs in a few
-    seconds of wall time: a run may end before the foreign node is found.
+    Discovery takes its time on a loaded machine, and a 10 s fig8 demo runs in a second or
+    two of wall time: a run may end before the foreign node is found.
     """
-    for attempt in range(3):
+    for attempt, duration in enumerate(durations):
         run_dir = tmp_path / f'exposed{attempt}'
         run_dir.mkdir()
-        metrics = _demo(run_dir, domain_id, 'SUBNET')
+        metrics = _demo(run_dir, domain_id, 'SUBNET', duration)
         if reached(metrics):
             break
     return metrics
@@ -149,6 +149,8 @@ def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreig
                                                         rel=1e-9)
     # open to the machine's traffic the foreign time pulls the nodes' clocks back; the
     # lockstep would wait for ever without the resend
-    exposed = _exposed(tmp_path, foreign_clock, lambda m: m['clock_resends'] >= 1)
+    # (each try longer than the last: the stall needs the foreign clock found during the run)
+    exposed = _exposed(tmp_path, foreign_clock, lambda m: m['clock_resends'] >= 1,
+                       durations=(10.0, 20.0, 40.0))
     assert exposed['clock_resends'] >= 1
     assert exposed['steer_rate_violations'] == 0 and exposed['drive_rate_violations'] == 0

@@ -336,28 +336,37 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     big = JointState(name=[f'joint_{i}' for i in range(100_000)],
                      position=[0.0] * 100_000)
     raw = serialize_message(big)
+
+    def cycles(seconds):
+        """The controller's rate and largest gap over `seconds`, by its commands' own stamps
+        (this process, busy sending the flood, receives them late and in bursts, so its
+        receive count would measure itself).
+        """
+        n0 = len(tap.got['wheel_commands'])
+        spin_for(executor, seconds)
+        stamps = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands'][n0:]]
+        return ((len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9),
+                max(np.diff(stamps)) * 1e-9)
+    # the same controller on the same machine without the flood, just before it: a loaded
+    # machine slows both, the flood alone is what the comparison sees
+    calm_rate, calm_gap = cycles(2.0)
     # this process neither decodes nor keeps the flood (28 ms and 8 MB of Python objects a
     # message): its load on the two cores would be the test's, not the controller's
     tap.unwatch('joint_states')
     pub = tap.create_publisher(JointState, 'joint_states', 10)
     flood = tap.create_timer(0.1, lambda: pub.publish(raw))
     spin_for(executor, 1.0)
-    n0 = len(tap.got['wheel_commands'])
-    spin_for(executor, 4.0)
-    # the controller's cycles by its commands' own stamps: this process, busy sending the
-    # flood, receives them late and in bursts, so its receive count would measure itself
-    stamps = [convert.stamp_ns(m.header.stamp) for m in tap.got['wheel_commands'][n0:]]
-    rate = (len(stamps) - 1) / ((stamps[-1] - stamps[0]) * 1e-9)
-    gap = max(np.diff(stamps)) * 1e-9
+    rate, gap = cycles(3.0)
     tap.destroy_timer(flood)
     print(f'{rate:.2f} commands/s under 100 000-name JointStates at 10 Hz, largest gap '
-          f'{gap:.3f} s ({len(raw)} bytes each)')
-    # no starved loop: unguarded (decoding every message) it left 0.49-0.63 s gaps; guarded,
-    # gaps of one missed cycle (0.085 s) with two CPU burners beside it. The bounds leave
-    # room for a busy neighbour: 24 MB/s of refused messages still pass through DDS in the
-    # controller's process, on the same two cores
-    assert 16.0 <= rate <= 22.0                  # 20 Hz within 20 %
-    assert gap < 0.3
+          f'{gap:.3f} s ({len(raw)} bytes each); before the flood {calm_rate:.2f} commands/s, '
+          f'largest gap {calm_gap:.3f} s')
+    # no starved loop: unguarded (decoding every message) it ran at 5.2 commands/s with
+    # 0.49-0.63 s gaps; guarded, gaps of one missed cycle (0.085 s) with two CPU burners
+    # beside it. 24 MB/s of refused messages still pass through DDS in the controller's
+    # process, on the same two cores, hence the room
+    assert 0.8 * calm_rate <= rate <= 22.0
+    assert gap < max(0.3, calm_gap + 0.2)
     assert 'not read' in output(controller)
 
 
