@@ -11,9 +11,12 @@ from rclpy.serialization import serialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from cob_icm_controller.core.guard import DEFAULT_LAG, MAX_STEP
+from cob_icm_controller.core.base import BaseConfig, WheelCommand
+from cob_icm_controller.core.feedback import JointFeedback
+from cob_icm_controller.core.guard import DEFAULT_LAG, MAX_STEP, OutputGuard
 from cob_icm_controller.ros import convert
 from cob_icm_controller.ros.controller_node import IcmControllerNode
+from cob_icm_controller.ros.cycle_log import guard_command
 from cob_icm_controller.ros.params import ParameterError
 from cob_icm_controller.ros.watch import SourceLock
 from ros_testlib import cob3
@@ -169,3 +172,19 @@ def test_commands_of_several_points_name_the_controller_to_the_base(rig):
     assert {len(m.points) for m in got} >= {1, 6}
     assert {m.header.frame_id for m in got} == {r.ctrl.source_id}
     assert r.fake._source_lock.refused == 0
+
+
+def test_a_measurement_old_on_the_node_clock_bounds_no_command_however_new_on_the_wall():
+    """Simulated time ten times faster than the wall: 0.5 s of it pass in 50 ms of wall."""
+    base = BaseConfig()
+    n = base.n_wheels
+    feedback = JointFeedback(base.steer_joints, base.drive_joints)
+    feedback.update_values(tuple(feedback.names), [0.0] * 2 * n, [0.0] * n + [3.0] * n,
+                           now_ns=1_000_000_000)                   # measured just now
+    # the core asks for the drives at 3 rad/s still; the base had them at 3 rad/s
+    raw = WheelCommand(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
+                       np.full(n, 3.0), np.zeros(n))
+    for now_ns, fresh_expected in ((1_050_000_000, True), (1_500_000_000, False)):
+        guard = OutputGuard(base, 0.05)
+        _, _, fresh = guard_command(guard, raw, feedback, feedback.state(), now_ns, None)
+        assert fresh == fresh_expected, now_ns
