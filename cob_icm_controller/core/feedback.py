@@ -23,6 +23,12 @@ DISPUTE_S = 1.0
 #: stall times the real-time factor; a source stamped on another clock (a
 #: joint_state_publisher on the wall clock beside a base on simulated time) is years ahead
 STAMP_LEAD_S = 10.0
+#: a joint's source counts as gone once its last measurement is this many of its own
+#: intervals old (and at least :data:`QUIET_MIN_S`): then messages that disagree with that
+#: measurement but agree among themselves come from its replacement (a restarted base)
+QUIET_INTERVALS = 3.0
+QUIET_MIN_S = 0.1
+_QUIET_MIN_NS = int(QUIET_MIN_S * 1e9)
 
 
 _STAMP_LEAD_NS = int(STAMP_LEAD_S * 1e9)
@@ -53,12 +59,17 @@ class JointFeedback:
         self._accel: list[float] = []
         self._hold_ns = 0
         self._stamp_ns = [-1] * len(self.names)     # header stamp of each joint's last one
+        # per joint: the mean interval (ns, node clock) between its measurements (0: not
+        # known yet), and the last refused message's values, receive time and stamp
+        self._interval_ns = [0.0] * len(self.names)
+        self._refused: list[tuple[float, float, int, int] | None] = [None] * len(self.names)
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
         #: steady clock (ns) of the last two refusals (-1: none)
         self.disagreed_wall_ns = [-1, -1]
         #: messages taken that moved a joint further than its limits allow after its
-        #: measurement had gone stale (a restarted or replaced source): the state jumped
+        #: measurement had gone stale or its source quiet (a restarted or replaced source):
+        #: the state jumped
         self.jumps = 0
 
     def limit(self, steer_rate: float, steer_accel: float, drive_rate: float,
@@ -72,7 +83,11 @@ class JointFeedback:
         replayed bag, a joint_state_publisher's zeros), and taking it would make the state
         the commands are held against jump between two bases.  Once a joint's last
         measurement is ``hold`` s old it is stale and the next message is taken, whatever
-        it says (a restarted base); such a jump is counted in :attr:`jumps`.  While
+        it says (a restarted base); such a jump is counted in :attr:`jumps`.  A restarted
+        base can be back within ``hold``: once the joint's source has been quiet for
+        :data:`QUIET_INTERVALS` of its own intervals (at least :data:`QUIET_MIN_S`), a
+        refused message that the previous refused one could have moved to is taken as such
+        a jump (a second source beside a living first never finds it quiet).  While
         messages are refused again and again the measurement is in dispute
         (:meth:`disputed`).
 
@@ -132,15 +147,25 @@ class JointFeedback:
             jumped = False
             for i, k in pairs:
                 if not self._plausible(i, position[k], velocity[k], now_ns, stamp_ns):
-                    if 0 <= now_ns - rec[i] < self._hold_ns:
+                    if 0 <= now_ns - rec[i] < self._hold_ns and \
+                            not self._replaced(i, position[k], velocity[k], now_ns, stamp_ns):
                         self.disagreeing += 1
                         self.disagreed_wall_ns = [self.disagreed_wall_ns[1], wall_ns]
+                        for j, kk in pairs:
+                            self._refused[j] = (position[kk], velocity[kk], now_ns,
+                                                stamp_ns or -1)
                         return False
                     jumped = True
             if jumped:
                 self.jumps += 1
-        stamps = self._stamp_ns
+        stamps, interval, refused = self._stamp_ns, self._interval_ns, self._refused
         for i, k in pairs:
+            last = rec[i]
+            if 0 <= last < now_ns:
+                step = now_ns - last
+                interval[i] = step if interval[i] == 0.0 else interval[i] + 0.2 * (
+                    step - interval[i])
+            refused[i] = None
             pos[i] = position[k]
             vel[i] = velocity[k]
             rec[i] = now_ns
@@ -150,20 +175,60 @@ class JointFeedback:
             self._complete = min(rec) >= 0
         return True
 
+    def _replaced(self, i: int, position: float, velocity: float, now_ns: int,
+                  stamp_ns: int | None) -> bool:
+        """Return whether joint ``i``'s source is gone and these values come from another.
+
+        It is when the joint's last measurement is quiet for long (see :meth:`limit`) and
+        the last refused message, received since, can have moved to these values.
+        """
+        quiet = max(_QUIET_MIN_NS, QUIET_INTERVALS * self._interval_ns[i])
+        refused = self._refused[i]
+        if self._interval_ns[i] == 0.0 or now_ns - self._received_ns[i] < quiet \
+                or refused is None:
+            return False
+        was_position, was_velocity, was_ns, was_stamp = refused
+        return self._reachable(i, was_position, was_velocity, was_ns, was_stamp, position,
+                               velocity, now_ns, stamp_ns)
+
+    def replacing(self, now_ns: int) -> bool:
+        """Return whether a joint's source is quiet and a message unlike it just came.
+
+        The message may be the first of a restarted base (taken with the next one that
+        agrees with it) or a glitch: until that is known (at most :data:`QUIET_MIN_S`) no
+        command can be held against a measurement.
+        """
+        rec, interval = self._received_ns, self._interval_ns
+        for i, refused in enumerate(self._refused):
+            if refused is not None and interval[i] != 0.0 \
+                    and now_ns - refused[2] < _QUIET_MIN_NS \
+                    and refused[2] - rec[i] >= max(_QUIET_MIN_NS, QUIET_INTERVALS * interval[i]):
+                return True
+        return False
+
     def _plausible(self, i: int, position: float, velocity: float, now_ns: int,
                    stamp_ns: int | None) -> bool:
         """Return whether joint ``i`` can have moved to these values since its last ones."""
         last = self._received_ns[i]
         if last < 0:
             return True
+        return self._reachable(i, self._position[i], self._velocity[i], last,
+                               self._stamp_ns[i], position, velocity, now_ns, stamp_ns)
+
+    def _reachable(self, i: int, was_position: float, was: float, last: int, before: int,
+                   position: float, velocity: float, now_ns: int,
+                   stamp_ns: int | None) -> bool:
+        """Return whether joint ``i`` can move from one state to these values.
+
+        The state was received at ``last`` and stamped ``before``; the values are received
+        at ``now_ns`` and stamped ``stamp_ns``.
+        """
         elapsed = max(now_ns - last, 0)
-        before = self._stamp_ns[i]
         if stamp_ns and before > 0 and before < stamp_ns <= now_ns + _STAMP_LEAD_NS:
             elapsed = max(elapsed, stamp_ns - before)
         dt = elapsed * 1e-9 + SLACK_S
         rate, accel = self._rate[i], self._accel[i]
-        was = self._velocity[i]
-        step = (position - self._position[i] + math.pi) % (2.0 * math.pi) - math.pi
+        step = (position - was_position + math.pi) % (2.0 * math.pi) - math.pi
         # a joint measured faster than its rate limit (lowered at run time) moves at up to
         # that speed and brakes to the limit at the base's own deceleration, which the
         # lowered acceleration limit does not bound: from it, any rate down to the limit

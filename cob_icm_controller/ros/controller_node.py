@@ -383,8 +383,8 @@ class IcmControllerNode(Node):
         """
         if self.feedback.jumps != self._jumps_seen:
             self._jumps_seen = self.feedback.jumps
-            self.get_logger().warning('joint_states jumped after they had gone stale (a '
-                                      'restarted base?): restarting from them')
+            self.get_logger().warning('joint_states jumped after their source had gone '
+                                      'quiet (a restarted base?): restarting from them')
             self._break_continuity()
         last = self.last_command_stamp_ns
         if last is not None and self._reseed_after_ns is None:
@@ -393,6 +393,11 @@ class IcmControllerNode(Node):
                 self.get_logger().warning(f'{reason}: restarting from the measured wheel '
                                           f'states')
                 self._break_continuity()
+        if self.feedback.replacing(now_ns):
+            # the base's joint_states went quiet and one unlike them came: a restarted base
+            # (its next message agrees with it) or a glitch; no command until it is known
+            self.held_cycles += 1
+            return False
         after = self._reseed_after_ns
         if after is None:
             return True

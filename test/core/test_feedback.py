@@ -7,7 +7,12 @@ import time
 import numpy as np
 import pytest
 
-from cob_icm_controller.core.feedback import DISPUTE_S, STAMP_LEAD_S, JointFeedback
+from cob_icm_controller.core.feedback import (
+    DISPUTE_S,
+    QUIET_MIN_S,
+    STAMP_LEAD_S,
+    JointFeedback,
+)
 
 STEER = ('s0', 's1')
 DRIVE = ('d0', 'd1')
@@ -124,6 +129,94 @@ def test_after_the_hold_a_jump_is_taken_and_counted():
     # a clock that went back: nothing to judge the step by, so it is taken (the node
     # re-seeds on the clock jump)
     assert feedback.update_values(names, [1.0] * 4, [5.0] * 4, 100 * MS)
+
+
+def _driving(feedback, period_ms: int, until_ms: int) -> int:
+    """Feed one base at 12 rad/s every ``period_ms`` up to ``until_ms``; return its last time."""
+    names = STEER + DRIVE
+    t = 0
+    while t <= until_ms * MS:
+        angle = 40.0 + 12.0 * t * 1e-9
+        assert feedback.update_values(names, [0.3, -0.3, angle, angle],
+                                      [0.0, 0.0, 12.0, 12.0], t)
+        t += period_ms * MS
+    return t - period_ms * MS
+
+
+@pytest.mark.parametrize('period_ms', [10, 100])
+def test_a_base_restarted_within_the_hold_is_taken_once_the_old_one_is_quiet(period_ms):
+    feedback = _limited()
+    names = STEER + DRIVE
+    last = _driving(feedback, period_ms, 1000)
+    quiet = max(QUIET_MIN_S * 1e9, 3.0 * period_ms * MS)
+    # the new base at rest, 12 rad/s below the old one's last state in less than the 0.6 s
+    # 20 rad/s^2 need: refused while the old one may still speak ...
+    t = last + 20 * MS
+    while t < last + quiet - 10 * MS:
+        assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t)
+        t += 10 * MS
+    assert feedback.jumps == 0
+    # ... then, the old one quiet for three of its intervals, the new one is the measurement
+    t = last + quiet + 10 * MS
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t)
+    assert feedback.jumps == 1
+    np.testing.assert_array_equal(feedback.state().drive_rate, [0.0, 0.0])
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
+    assert feedback.jumps == 1
+
+
+def test_the_first_message_of_a_base_back_after_the_quiet_is_pending_until_the_next():
+    feedback = _limited()
+    names = STEER + DRIVE
+    last = _driving(feedback, 10, 1000)
+    t = last + 150 * MS                        # quiet for 0.15 s: a base restarted
+    assert not feedback.replacing(t)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t)
+    assert feedback.replacing(t) and feedback.replacing(t + 50 * MS)
+    assert not feedback.replacing(t + 100 * MS)     # unconfirmed that long: no longer
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
+    assert feedback.jumps == 1 and not feedback.replacing(t + 10 * MS)
+
+
+def test_a_glitch_after_the_quiet_is_pending_until_the_base_speaks_again():
+    feedback = _limited()
+    names = STEER + DRIVE
+    last = _driving(feedback, 10, 1000)
+    t = last + 150 * MS
+    angle = 40.0 + 12.0 * last * 1e-9 + 12.0 * 0.16
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t)
+    assert feedback.replacing(t)
+    assert feedback.update_values(names, [0.3, -0.3, angle, angle], [0.0, 0.0, 12.0, 12.0],
+                                  t + 10 * MS)
+    assert not feedback.replacing(t + 10 * MS) and feedback.jumps == 0
+
+
+def test_a_quiet_source_is_not_replaced_by_messages_that_disagree_among_themselves():
+    feedback = _limited()
+    names = STEER + DRIVE
+    last = _driving(feedback, 10, 500)
+    t = last + 200 * MS                        # quiet for 0.2 s, within the 0.5 s hold
+    for k in range(20):                        # two other sources, interleaved
+        values = [0.0] * 4 if k % 2 else [2.0, 2.0, 90.0, 90.0]
+        rates = [0.0] * 4 if k % 2 else [0.0, 0.0, -8.0, -8.0]
+        assert not feedback.update_values(names, values, rates, t + k * MS)
+    assert feedback.jumps == 0
+
+
+def test_a_slow_base_is_never_quiet_enough_for_a_fast_second_source():
+    """Quiet is counted in the base's own intervals: 0.1 s is half of one here."""
+    feedback = _limited()
+    names = STEER + DRIVE
+    t = 0
+    for k in range(30):                        # the base at 5 Hz, zeros at 100 Hz beside it
+        angle = 40.0 + 1.6 * k
+        assert feedback.update_values(names, [0.3, -0.3, angle, angle], [0.0, 0.0, 8.0, 8.0],
+                                      t)
+        for j in range(1, 20):
+            assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + j * 10 * MS)
+        t += 200 * MS
+    assert feedback.jumps == 0
+    np.testing.assert_array_equal(feedback.state().drive_rate, [8.0, 8.0])
 
 
 def test_within_the_hold_a_slower_return_is_what_the_wheels_can_do():
