@@ -318,8 +318,10 @@ def test_a_foreign_clock_and_a_missing_clock_are_said_within_two_seconds(watch, 
     spin_for(executor, 2.0)
     tap.destroy_timer(timer)
     spin_for(executor, 0.5)
-    # throughout: every command within the drive acceleration of the measured wheel states
-    reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
+    # throughout: every command within the drive acceleration of the measured wheel states,
+    # paired by this process's receive times (the foreign clock's stamps say nothing), which
+    # a loaded machine skews by a cycle or so: 1 rad/s more room (unguarded: 4.9-5.4 rad/s)
+    reach = BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 1.0
     worst = steps_from_measured(executor, tap, n, DRIVE, by_stamp=False)
     print(f'{len(tap.got["wheel_commands"]) - n} commands under the foreign /clock; largest '
           f'step from the measured drive rates {worst:.3f} rad/s')
