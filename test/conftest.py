@@ -6,7 +6,7 @@ import tempfile
 from hypothesis import HealthCheck, settings
 import pytest
 from ros_domains import held_domain_id
-from worker_groups import LOCKSTEP_ONLY
+from worker_groups import LOCKSTEP_ONLY, WALL_CLOCK_GROUPS
 
 # derandomize: every run tries the same examples, so that the suite is deterministic
 settings.register_profile('ci', max_examples=60, deadline=None, derandomize=True,
@@ -25,21 +25,22 @@ def ros_domain_id():
 
 
 def pytest_collection_modifyitems(config, items):
-    """Put the tests that start ROS processes or follow the wall clock into one xdist group.
+    """Put the tests that start ROS processes or follow the wall clock into two xdist groups.
 
-    They run one after the other on one worker, as they would alone, while the tests that
-    only compute run on the other; they come first so that their worker starts with them.
+    Each group runs one test after the other on one worker; the tests that only compute run
+    on the third and on whichever worker is free. The timed tests come first so that their
+    workers start with them, and they alternate between the groups in collection order, so
+    that each module's share (and its cost) is split between them.
     """
-    group = pytest.mark.xdist_group('wall_clock')
+    groups = [pytest.mark.xdist_group(f'wall_clock_{k}') for k in range(WALL_CLOCK_GROUPS)]
     timed, others = [], []
     for item in items:
         ros = item.path.parent.name == 'ros' and item.path.name not in LOCKSTEP_ONLY \
             and not item.get_closest_marker('lockstep')
         if ros or item.get_closest_marker('multiprocess') or \
                 item.get_closest_marker('wall_clock'):
-            item.add_marker(group)
+            item.add_marker(groups[len(timed) % WALL_CLOCK_GROUPS])
             timed.append(item)
         else:
             others.append(item)
     items[:] = timed + others
-

@@ -17,7 +17,7 @@ def test_the_lockstep_only_modules_exist_and_never_read_the_wall_clock():
         path = ROS_TESTS / name
         assert path.is_file(), f'{name} is listed as lockstep-only but is not in test/ros/'
         found = WALL_CLOCK.search(path.read_text())
-        assert found is None, f'{name} uses {found.group(0)}: it belongs to the wall_clock group'
+        assert found is None, f'{name} uses {found.group(0)}: it belongs to a wall_clock group'
 
 
 def _marked_lockstep(decorators) -> bool:
@@ -37,5 +37,5 @@ def test_the_tests_marked_lockstep_never_read_the_wall_clock():
                 marked += 1
                 found = WALL_CLOCK.search(ast.get_source_segment(text, node))
                 assert found is None, (f'{path.name}::{node.name} uses {found.group(0)}: it '
-                                       'belongs to the wall_clock group')
+                                       'belongs to a wall_clock group')
     assert marked >= 10

@@ -8,3 +8,7 @@ LOCKSTEP_ONLY = {'test_convert_points.py', 'test_ros_colcon.py', 'test_ros_demo_
                  'test_ros_launch_layout.py', 'test_ros_params.py', 'test_ros_points.py',
                  'test_ros_runtime_args.py', 'test_ros_runtime_change.py',
                  'test_ros_safety_inprocess.py', 'test_ros_soak.py'}
+
+#: how many serial groups the timed tests (processes, wall-clock pace) are split into: each
+#: runs on a worker of its own (pytest.ini starts one more for the tests that only compute)
+WALL_CLOCK_GROUPS = 2

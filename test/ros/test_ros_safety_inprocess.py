@@ -178,13 +178,13 @@ def test_a_measurement_old_on_the_node_clock_bounds_no_command_however_new_on_th
     """Simulated time ten times faster than the wall: 0.5 s of it pass in 50 ms of wall."""
     base = BaseConfig()
     n = base.n_wheels
-    feedback = JointFeedback(base.steer_joints, base.drive_joints)
-    feedback.update_values(tuple(feedback.names), [0.0] * 2 * n, [0.0] * n + [3.0] * n,
-                           now_ns=1_000_000_000)                   # measured just now
     # the core asks for the drives at 3 rad/s still; the base had them at 3 rad/s
     raw = WheelCommand(np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n),
                        np.full(n, 3.0), np.zeros(n))
     for now_ns, fresh_expected in ((1_050_000_000, True), (1_500_000_000, False)):
+        feedback = JointFeedback(base.steer_joints, base.drive_joints)
+        feedback.update_values(tuple(feedback.names), [0.0] * 2 * n, [0.0] * n + [3.0] * n,
+                               now_ns=1_000_000_000)       # on the wall clock: just now
         guard = OutputGuard(base, 0.05)
         _, _, fresh = guard_command(guard, raw, feedback, feedback.state(), now_ns, None)
         assert fresh == fresh_expected, now_ns
