@@ -29,6 +29,9 @@ STAMP_LEAD_S = 10.0
 QUIET_INTERVALS = 3.0
 QUIET_MIN_S = 0.1
 _QUIET_MIN_NS = int(QUIET_MIN_S * 1e9)
+#: how many messages in a row, each one reachable from the one before, make a replacement
+REPLACEMENT_MESSAGES = 3
+_DISPUTE_NS = int(DISPUTE_S * 1e9)
 
 
 _STAMP_LEAD_NS = int(STAMP_LEAD_S * 1e9)
@@ -60,9 +63,13 @@ class JointFeedback:
         self._hold_ns = 0
         self._stamp_ns = [-1] * len(self.names)     # header stamp of each joint's last one
         # per joint: the mean interval (ns, node clock) between its measurements (0: not
-        # known yet), and the last refused message's values, receive time and stamp
+        # known yet); the last refused message's values, receive time, stamp and how many
+        # refused messages in a row, each reachable from the one before, end with it; when
+        # a message was last taken between refused ones (two sources interleaved)
         self._interval_ns = [0.0] * len(self.names)
-        self._refused: list[tuple[float, float, int, int] | None] = [None] * len(self.names)
+        self._refused: list[tuple[float, float, int, int, int] | None] = \
+            [None] * len(self.names)
+        self._mixed_ns = [-_DISPUTE_NS] * len(self.names)
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
         #: steady clock (ns) of the last two refusals (-1: none)
@@ -85,9 +92,10 @@ class JointFeedback:
         measurement is ``hold`` s old it is stale and the next message is taken, whatever
         it says (a restarted base); such a jump is counted in :attr:`jumps`.  A restarted
         base can be back within ``hold``: once the joint's source has been quiet for
-        :data:`QUIET_INTERVALS` of its own intervals (at least :data:`QUIET_MIN_S`), a
-        refused message that the previous refused one could have moved to is taken as such
-        a jump (a second source beside a living first never finds it quiet).  While
+        :data:`QUIET_INTERVALS` of its own intervals (at least :data:`QUIET_MIN_S`), and
+        none of its messages came between refused ones for :data:`DISPUTE_S` (a second
+        source beside a living first), :data:`REPLACEMENT_MESSAGES` refused messages in a
+        row, each reachable from the one before, are taken as such a jump.  While
         messages are refused again and again the measurement is in dispute
         (:meth:`disputed`).
 
@@ -151,9 +159,7 @@ class JointFeedback:
                             not self._replaced(i, position[k], velocity[k], now_ns, stamp_ns):
                         self.disagreeing += 1
                         self.disagreed_wall_ns = [self.disagreed_wall_ns[1], wall_ns]
-                        for j, kk in pairs:
-                            self._refused[j] = (position[kk], velocity[kk], now_ns,
-                                                stamp_ns or -1)
+                        self._note_refused(pairs, position, velocity, now_ns, stamp_ns)
                         return False
                     jumped = True
             if jumped:
@@ -165,7 +171,9 @@ class JointFeedback:
                 step = now_ns - last
                 interval[i] = step if interval[i] == 0.0 else interval[i] + 0.2 * (
                     step - interval[i])
-            refused[i] = None
+            if refused[i] is not None:
+                refused[i] = None
+                self._mixed_ns[i] = now_ns
             pos[i] = position[k]
             vel[i] = velocity[k]
             rec[i] = now_ns
@@ -175,34 +183,54 @@ class JointFeedback:
             self._complete = min(rec) >= 0
         return True
 
+    def _note_refused(self, pairs, position: Sequence[float], velocity: Sequence[float],
+                      now_ns: int, stamp_ns: int | None) -> None:
+        """Keep a refused message's values per joint, and how many agree in a row."""
+        for j, k in pairs:
+            before = self._refused[j]
+            run = 1
+            if before is not None and self._reachable(j, before[0], before[1], before[2],
+                                                      before[3], position[k], velocity[k],
+                                                      now_ns, stamp_ns):
+                run = before[4] + 1
+            self._refused[j] = (position[k], velocity[k], now_ns, stamp_ns or -1, run)
+
+    def _gone(self, i: int, at_ns: int) -> bool:
+        """Return whether joint ``i``'s source counts as gone at ``at_ns`` (see :meth:`limit`).
+
+        It does once its last measurement is quiet for :data:`QUIET_INTERVALS` of its own
+        intervals (at least :data:`QUIET_MIN_S`), and no message of it was taken between
+        refused ones for :data:`DISPUTE_S` (a second source beside a living first).
+        """
+        interval = self._interval_ns[i]
+        return (interval != 0.0
+                and at_ns - self._received_ns[i] >= max(_QUIET_MIN_NS, QUIET_INTERVALS * interval)
+                and at_ns - self._mixed_ns[i] >= _DISPUTE_NS)
+
     def _replaced(self, i: int, position: float, velocity: float, now_ns: int,
                   stamp_ns: int | None) -> bool:
         """Return whether joint ``i``'s source is gone and these values come from another.
 
-        It is when the joint's last measurement is quiet for long (see :meth:`limit`) and
-        the last refused message, received since, can have moved to these values.
+        It is when the source is gone and these values end :data:`REPLACEMENT_MESSAGES`
+        refused messages in a row, each reachable from the one before.
         """
-        quiet = max(_QUIET_MIN_NS, QUIET_INTERVALS * self._interval_ns[i])
         refused = self._refused[i]
-        if self._interval_ns[i] == 0.0 or now_ns - self._received_ns[i] < quiet \
-                or refused is None:
+        if refused is None or refused[4] < REPLACEMENT_MESSAGES - 1 or not self._gone(i, now_ns):
             return False
-        was_position, was_velocity, was_ns, was_stamp = refused
+        was_position, was_velocity, was_ns, was_stamp, _ = refused
         return self._reachable(i, was_position, was_velocity, was_ns, was_stamp, position,
                                velocity, now_ns, stamp_ns)
 
     def replacing(self, now_ns: int) -> bool:
-        """Return whether a joint's source is quiet and a message unlike it just came.
+        """Return whether a joint's source is gone and a message unlike it just came.
 
-        The message may be the first of a restarted base (taken with the next one that
-        agrees with it) or a glitch: until that is known (at most :data:`QUIET_MIN_S`) no
-        command can be held against a measurement.
+        The message may be among the first of a restarted base (taken with the ones that
+        agree with it) or a glitch: until that is known (at most :data:`QUIET_MIN_S` after
+        the last such message) no command can be held against a measurement.
         """
-        rec, interval = self._received_ns, self._interval_ns
         for i, refused in enumerate(self._refused):
-            if refused is not None and interval[i] != 0.0 \
-                    and now_ns - refused[2] < _QUIET_MIN_NS \
-                    and refused[2] - rec[i] >= max(_QUIET_MIN_NS, QUIET_INTERVALS * interval[i]):
+            if refused is not None and 0 <= now_ns - refused[2] < _QUIET_MIN_NS \
+                    and self._gone(i, refused[2]):
                 return True
         return False
 

@@ -218,4 +218,6 @@ def continuity_break(elapsed: float, period: float) -> str | None:
 def fresh_within(received_ns, now_ns: int, period: float) -> bool:
     """Return whether every measurement (ns, on the clock of now_ns) is two steps old at most."""
     oldest = min(received_ns)
-    return oldest >= 0 and now_ns - oldest <= 2.0 * min(period, MAX_STEP) * 1e9
+    # (a measurement ahead of now is of a clock that went back: not fresh either)
+    return oldest >= 0 and 0 <= now_ns - max(received_ns) \
+        and now_ns - oldest <= 2.0 * min(period, MAX_STEP) * 1e9

@@ -394,8 +394,8 @@ class IcmControllerNode(Node):
                                           f'states')
                 self._break_continuity()
         if self.feedback.replacing(now_ns):
-            # the base's joint_states went quiet and one unlike them came: a restarted base
-            # (its next message agrees with it) or a glitch; no command until it is known
+            # the base's joint_states went quiet and ones unlike them came: a restarted base
+            # (taken once three agree) or a glitch; no command until it is known
             self.held_cycles += 1
             return False
         after = self._reseed_after_ns
@@ -407,7 +407,10 @@ class IcmControllerNode(Node):
         self._reseed_after_ns = None
         self.restarts += 1
         self.controller.reset(self.feedback.state())
-        self.output_guard.forget()
+        if not self.disputed:
+            # (in a dispute the measurement may be the other source's: the guard goes on
+            # holding each command to the previous one, a ramp rather than a step to it)
+            self.output_guard.forget()
         self.target = np.array([0.0, self.controller.phi, self.controller.theta])
         self.last_command_stamp_ns = None
         return True

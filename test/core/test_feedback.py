@@ -165,7 +165,7 @@ def test_a_base_restarted_within_the_hold_is_taken_once_the_old_one_is_quiet(per
     assert feedback.jumps == 1
 
 
-def test_the_first_message_of_a_base_back_after_the_quiet_is_pending_until_the_next():
+def test_the_first_messages_of_a_base_back_after_the_quiet_are_pending_until_three_agree():
     feedback = _limited()
     names = STEER + DRIVE
     last = _driving(feedback, 10, 1000)
@@ -174,8 +174,27 @@ def test_the_first_message_of_a_base_back_after_the_quiet_is_pending_until_the_n
     assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t)
     assert feedback.replacing(t) and feedback.replacing(t + 50 * MS)
     assert not feedback.replacing(t + 100 * MS)     # unconfirmed that long: no longer
-    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
-    assert feedback.jumps == 1 and not feedback.replacing(t + 10 * MS)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
+    assert feedback.replacing(t + 10 * MS) and feedback.jumps == 0
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 20 * MS)
+    assert feedback.jumps == 1 and not feedback.replacing(t + 20 * MS)
+
+
+def test_a_second_source_beside_a_living_base_is_not_taken_in_a_gap_of_the_base():
+    feedback = _limited()
+    names = STEER + DRIVE
+    t = 0
+    while t <= 1000 * MS:                      # the base at 100 Hz, zeros 5 ms after each
+        angle = 40.0 + 12.0 * t * 1e-9
+        assert feedback.update_values(names, [0.3, -0.3, angle, angle],
+                                      [0.0, 0.0, 12.0, 12.0], t)
+        assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 5 * MS)
+        t += 10 * MS
+    for k in range(15):                        # the base silent for 0.15 s, zeros go on
+        assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + k * 10 * MS)
+        assert not feedback.replacing(t + k * 10 * MS)
+    assert feedback.jumps == 0
+    np.testing.assert_array_equal(feedback.state().drive_rate, [12.0, 12.0])
 
 
 def test_a_glitch_after_the_quiet_is_pending_until_the_base_speaks_again():

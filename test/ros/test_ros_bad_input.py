@@ -383,7 +383,7 @@ def test_a_flood_on_every_input_keeps_the_control_rate_and_memory_bounded(contex
     # the control rate held: a starved loop runs at a few Hz (the EventsExecutor without
     # run_main's TimerKeeper: 2.5 Hz). Not 90 % of the calm rate: the flood's three
     # threads share this process's interpreter with the four nodes
-    assert cycles >= 0.6 * calm_rate * elapsed
+    assert cycles >= 0.6 * calm_rate * elapsed and cycles >= 0.4 * 20.0 * elapsed
     assert rss_bytes() - rss_mid < 20 << 20                    # no per-message growth
     assert len(fake.plant._pending) <= 2
     wait_for(executor, lambda: len(tap.got['diagnostics']) >= 2, what='diagnostics')
