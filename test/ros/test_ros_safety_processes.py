@@ -367,7 +367,7 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
     # 0.49-0.63 s gaps; guarded, gaps of one missed cycle (0.085 s) with two CPU burners
     # beside it. 24 MB/s of refused messages still pass through DDS in the controller's
     # process, on the same two cores, hence the room
-    assert 0.8 * calm_rate <= rate <= 22.0
+    assert 0.8 * calm_rate <= rate <= 22.0 and rate >= 10.0
     assert gap < max(0.3, calm_gap + 0.2)
     assert 'not read' in output(controller)
 
