@@ -93,8 +93,11 @@ def test_a_trajectory_controller_beside_a_forward_one_is_an_error_for_both(
     wait_for(executor, lambda: any('wheel_commands of a second source' in m
                                    for m, _ in base_errors(tap)), timeout=10.0,
              what="fake_base refusing the trajectory controller's wheel_commands")
-    assert any(level == ERROR and 'another controller' in message for level, message, _ in
-               statuses(tap, 'diagnostics', '/icm_controller: ICM control'))
+    # the forward controller says it too (each watches its own outputs, once a second)
+    wait_for(executor, lambda: any(
+        level == ERROR and 'another controller' in message for level, message, _ in
+        statuses(tap, 'diagnostics', '/icm_controller: ICM control')), timeout=10.0,
+        what='the forward controller at ERROR about the other one')
 
 
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
