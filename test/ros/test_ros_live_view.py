@@ -30,7 +30,7 @@ class Client:
         self.port, self.topics = port, set(topics)
         self.server_info = None
         self.channels: dict = {}
-        self.binary: list = []
+        self.counts: dict = {}                   # {subscription id: messages received}
         self.error = None
         self.done = threading.Event()
         self.thread = threading.Thread(target=lambda: asyncio.run(self._run()), daemon=True)
@@ -64,7 +64,9 @@ class Client:
                 except websockets.exceptions.ConnectionClosed:
                     return                              # the server went: the run ended
                 if isinstance(frame, bytes):
-                    self.binary.append(frame)
+                    if frame[0] == 1:                   # a message: counted, not kept
+                        sub_id = struct.unpack_from('<I', frame, 1)[0]
+                        self.counts[sub_id] = self.counts.get(sub_id, 0) + 1
                     continue
                 msg = json.loads(frame)
                 if msg.get('op') == 'serverInfo':
@@ -81,11 +83,9 @@ class Client:
     def received(self) -> dict:
         """Return {topic: count} of the binary messages (opcode 1) received."""
         counts: dict = {}
-        for frame in list(self.binary):
-            if frame[0] == 1:
-                sub_id = struct.unpack_from('<I', frame, 1)[0]
-                topic = self.channels[sub_id]['topic']
-                counts[topic] = counts.get(topic, 0) + 1
+        for sub_id, n in list(self.counts.items()):
+            topic = self.channels[sub_id]['topic']
+            counts[topic] = counts.get(topic, 0) + n
         return counts
 
     def close(self) -> None:
@@ -106,6 +106,10 @@ def test_a_websocket_client_sees_and_receives_the_live_system(rig, context):
             assert client.error is None, client.error
             assert time.monotonic() < deadline, (client.channels, client.received())
             r.run_for(0.05, lambda t: r.tap.twist('cmd_vel', 0.2, 0.0, 0.3))
+            # a pause between steps, so that the client's thread gets the interpreter: the
+            # lockstep alone keeps it busy, and the client took seconds to read the
+            # server's first frames
+            time.sleep(0.005)
         assert client.server_info['name'] == 'cob_icm_controller'
         topics = {ch['topic']: ch for ch in client.channels.values()}
         assert topics['/tf']['schemaName'] == 'foxglove.FrameTransforms'
