@@ -62,6 +62,12 @@ class Tap(Node):
             self.log_ns[topic].append(self.get_clock().now().nanoseconds)
         return keep
 
+    def watch(self, topic: str, msg_type) -> None:
+        """Start taking ``topic`` into self.got[topic] (from now on)."""
+        self.got.setdefault(topic, [])
+        self.log_ns.setdefault(topic, [])
+        self._subs[topic] = self.create_subscription(msg_type, topic, self._keeper(topic), QOS)
+
     def unwatch(self, topic: str) -> None:
         """Stop taking ``topic`` (what was kept stays in self.got)."""
         self.destroy_subscription(self._subs.pop(topic))

@@ -374,6 +374,9 @@ def test_huge_joint_states_neither_starve_the_loop_nor_get_read(watch, processes
 
 def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     executor, tap = watch
+    # the controller's own measured state of each cycle: it can act on the new base only
+    # once it hears it, and its discovery of the new publisher may come after this test's
+    tap.watch('cycle_inputs', JointState)
     controller = processes('icm_controller', *PARAMS)
     fake = processes('fake_base', *PARAMS)
     tap.create_timer(0.05, lambda: tap.twist('cmd_vel/nav', 0.6, 0.0, 0.4))
@@ -385,14 +388,30 @@ def test_a_restarted_base_is_driven_from_its_own_state(watch, processes):
     wait_for(executor, lambda: convert.stamp_ns(tap.got['joint_states'][-1].header.stamp)
              > killed_ns, timeout=30.0, what='the new base publishing')
     n_js = first_stamped_after(tap.got['joint_states'], killed_ns)
-    t_back = convert.stamp_ns(tap.got['joint_states'][n_js].header.stamp)
+
+    def heard(msg) -> bool:
+        """The cycle measured the drives at rest: the new base (the old one's last state,
+        held until another comes, had them at several rad/s).
+        """
+        return (convert.stamp_ns(msg.header.stamp) > killed_ns
+                and max(abs(v) for v in msg.velocity[4:8]) < 0.5)
+    wait_for(executor, lambda: any(heard(m) for m in tap.got['cycle_inputs']), timeout=10.0,
+             what='the controller hearing the new base')
+    heard_ns = convert.stamp_ns(next(m for m in tap.got['cycle_inputs'] if heard(m)).header.stamp)
+    first = convert.stamp_ns(tap.got['joint_states'][n_js].header.stamp)
+    # from when both have the new base: the controller, and this process to compare with
+    # (each discovers the new publisher on its own, seconds apart at times)
+    t_back = max(heard_ns, first)
     wait_for(executor, lambda: convert.stamp_ns(tap.got['wheel_commands'][-1].header.stamp)
-             > t_back, timeout=10.0, what='a command after the new base\'s first state')
-    n = first_stamped_after(tap.got['wheel_commands'], t_back)
+             >= t_back, timeout=10.0, what='a command after the controller heard the new base')
+    n = next(i for i, m in enumerate(tap.got['wheel_commands'])
+             if convert.stamp_ns(m.header.stamp) >= t_back)
     wait_for(executor, lambda: len(tap.got['wheel_commands']) > n + 40, timeout=10.0,
              what='40 commands to the new base')
     worst = steps_from_measured(executor, tap, n, DRIVE, first_state=n_js)
-    print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s')
+    print(f'largest step from the new base\'s drive rates {worst:.3f} rad/s (the new base '
+          f'heard {(heard_ns - killed_ns) * 1e-9:.3f} s after the kill by the controller, '
+          f'{(first - killed_ns) * 1e-9:.3f} s by this process)')
     assert worst <= BASE.max_drive_accel * (0.05 + DEFAULT_LAG) + 0.5
     assert 'Traceback' not in output(controller)
 
