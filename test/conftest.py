@@ -1,12 +1,13 @@
 """Shared test settings: hypothesis profile; ROS isolation is set by ./run and checked here."""
 
 import os
+from pathlib import Path
 import tempfile
 
 from hypothesis import HealthCheck, settings
 import pytest
 from ros_domains import held_domain_id
-from worker_groups import LOCKSTEP_ONLY, WALL_CLOCK_GROUPS
+from worker_groups import LOCKSTEP_ONLY, WALL_CLOCK_GROUPS, timed_groups
 
 # derandomize: every run tries the same examples, so that the suite is deterministic
 settings.register_profile('ci', max_examples=60, deadline=None, derandomize=True,
@@ -29,8 +30,8 @@ def pytest_collection_modifyitems(config, items):
 
     Each group runs one test after the other on one worker; the tests that only compute run
     on the third and on whichever worker is free. The timed tests come first so that their
-    workers start with them, and they alternate between the groups in collection order, so
-    that each module's share (and its cost) is split between them.
+    workers start with them; they are shared between the groups by their usual wall times
+    (test/worker_groups.py), each group in collection order.
     """
     groups = [pytest.mark.xdist_group(f'wall_clock_{k}') for k in range(WALL_CLOCK_GROUPS)]
     timed, others = [], []
@@ -39,8 +40,11 @@ def pytest_collection_modifyitems(config, items):
             and not item.get_closest_marker('lockstep')
         if ros or item.get_closest_marker('multiprocess') or \
                 item.get_closest_marker('wall_clock'):
-            item.add_marker(groups[len(timed) % WALL_CLOCK_GROUPS])
             timed.append(item)
         else:
             others.append(item)
+    here = Path(__file__).resolve().parent
+    keys = [f'{item.path.relative_to(here).as_posix()}::{item.originalname}' for item in timed]
+    for item, k in zip(timed, timed_groups(keys)):
+        item.add_marker(groups[k])
     items[:] = timed + others

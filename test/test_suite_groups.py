@@ -4,7 +4,7 @@ import ast
 from pathlib import Path
 import re
 
-from worker_groups import LOCKSTEP_ONLY
+from worker_groups import LOCKSTEP_ONLY, TIMED_COSTS, timed_groups
 
 ROS_TESTS = Path(__file__).resolve().parent / 'ros'
 #: what a test that follows the wall clock uses
@@ -39,3 +39,16 @@ def test_the_tests_marked_lockstep_never_read_the_wall_clock():
                 assert found is None, (f'{path.name}::{node.name} uses {found.group(0)}: it '
                                        'belongs to a wall_clock group')
     assert marked >= 10
+
+
+def test_every_timed_cost_names_a_test_and_the_groups_come_out_balanced():
+    here = Path(__file__).resolve().parent
+    for key in TIMED_COSTS:
+        path, function = key.split('::')
+        assert f'def {function}(' in (here / path).read_text(), f'{key} names no test'
+    # the costliest first, each to the cheaper group (ties: the first): 9, 8, 4, 3, 3, 1 ->
+    # {9, 3, 3} and {8, 4, 1}
+    keys = list(TIMED_COSTS)
+    picked = [next(k for k in keys if TIMED_COSTS[k] == c) for c in (9, 8, 4, 3)]
+    groups = timed_groups(picked + [picked[3], 'unknown::test'])
+    assert groups == [0, 1, 1, 0, 0, 1]
