@@ -34,8 +34,7 @@ from cob_icm_controller.core.sim import simulate
 from cob_icm_controller.ros.runtime import QOS
 
 pytestmark = pytest.mark.multiprocess
-#: s of fig8 for the isolated runs (the exposed ones run all of it, 10 s, to give discovery
-#: its time)
+#: s of fig8 for the isolated runs (the exposed ones run longer, to give discovery its time)
 ISOLATED_S = 4.0
 BIN = Path(sys.executable).parent
 
@@ -111,19 +110,20 @@ def _demo(tmp_path, domain_id: int, discovery: str | None, duration: float = 10.
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def _exposed(tmp_path, domain_id: int, reached, durations=(10.0, 10.0, 10.0)) -> dict:
-    """Run the demo open to the subnet until ``reached(metrics)``, once per duration.
+def _exposed(tmp_path, domain_id: int, reached, durations) -> tuple:
+    """Run the demo open to the subnet until ``reached(metrics, duration)``, once per duration.
 
     Discovery takes its time on a loaded machine, and a 10 s fig8 demo runs in a second or
-    two of wall time: a run may end before the foreign node is found.
+    two of wall time: such a run often ended before the foreign node was found (the first
+    of three did in four whole-suite runs).
     """
     for attempt, duration in enumerate(durations):
         run_dir = tmp_path / f'exposed{attempt}'
         run_dir.mkdir()
         metrics = _demo(run_dir, domain_id, 'SUBNET', duration)
-        if reached(metrics):
+        if reached(metrics, duration):
             break
-    return metrics
+    return metrics, duration
 
 
 def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystick):
@@ -133,11 +133,17 @@ def test_demo_is_not_reached_by_other_ros_traffic_unless_asked(tmp_path, joystic
                                                         rel=1e-9)
     assert isolated['min_icm_wheel_distance'] == pytest.approx(
         reference['min_icm_wheel_distance'], rel=1e-9)
-    # the whole run open to the machine's traffic follows the foreign joystick instead
-    whole = simulate(make_scenario('fig8'), 'paper', guard=True).metrics['rms_twist_error']
-    exposed = _exposed(tmp_path, joystick,
-                       lambda m: abs(m['rms_twist_error'] - whole) > 0.2 * whole)
-    assert abs(exposed['rms_twist_error'] - whole) > 0.2 * whole
+    # open to the machine's traffic the run follows the foreign joystick instead
+    def whole(duration):
+        return simulate(make_scenario('fig8', duration), 'paper',
+                        guard=True).metrics['rms_twist_error']
+
+    def reached(metrics, duration):
+        return abs(metrics['rms_twist_error'] - whole(duration)) > 0.2 * whole(duration)
+    # (fig8's own 10 s each time: longer, the run rests after the figure and following the
+    # joystick changes its error less)
+    exposed, duration = _exposed(tmp_path, joystick, reached, durations=(10.0,) * 4)
+    assert reached(exposed, duration)
 
 
 def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreign_clock):
@@ -149,8 +155,7 @@ def test_a_foreign_clock_neither_reaches_the_demo_nor_stalls_it(tmp_path, foreig
                                                         rel=1e-9)
     # open to the machine's traffic the foreign time pulls the nodes' clocks back; the
     # lockstep would wait for ever without the resend
-    # (each try longer than the last: the stall needs the foreign clock found during the run)
-    exposed = _exposed(tmp_path, foreign_clock, lambda m: m['clock_resends'] >= 1,
-                       durations=(10.0, 20.0, 40.0))
+    exposed, _ = _exposed(tmp_path, foreign_clock, lambda m, _: m['clock_resends'] >= 1,
+                          durations=(10.0, 20.0, 40.0))
     assert exposed['clock_resends'] >= 1
     assert exposed['steer_rate_violations'] == 0 and exposed['drive_rate_violations'] == 0
