@@ -31,7 +31,10 @@ QUIET_MIN_S = 0.1
 _QUIET_MIN_NS = int(QUIET_MIN_S * 1e9)
 #: how many messages in a row, each one reachable from the one before, make a replacement
 REPLACEMENT_MESSAGES = 3
-_DISPUTE_NS = int(DISPUTE_S * 1e9)
+#: s for which a message taken between refused ones (two sources interleaved) keeps a joint's
+#: source from counting as gone
+MIXED_MEMORY_S = 10.0
+_MIXED_MEMORY_NS = int(MIXED_MEMORY_S * 1e9)
 
 
 _STAMP_LEAD_NS = int(STAMP_LEAD_S * 1e9)
@@ -69,7 +72,7 @@ class JointFeedback:
         self._interval_ns = [0.0] * len(self.names)
         self._refused: list[tuple[float, float, int, int, int] | None] = \
             [None] * len(self.names)
-        self._mixed_ns = [-_DISPUTE_NS] * len(self.names)
+        self._mixed_ns = [-_MIXED_MEMORY_NS] * len(self.names)
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
         #: steady clock (ns) of the last two refusals (-1: none)
@@ -93,7 +96,7 @@ class JointFeedback:
         it says (a restarted base); such a jump is counted in :attr:`jumps`.  A restarted
         base can be back within ``hold``: once the joint's source has been quiet for
         :data:`QUIET_INTERVALS` of its own intervals (at least :data:`QUIET_MIN_S`), and
-        none of its messages came between refused ones for :data:`DISPUTE_S` (a second
+        none of its messages came between refused ones for :data:`MIXED_MEMORY_S` (a second
         source beside a living first), :data:`REPLACEMENT_MESSAGES` refused messages in a
         row, each reachable from the one before, are taken as such a jump.  While
         messages are refused again and again the measurement is in dispute
@@ -163,7 +166,10 @@ class JointFeedback:
                         return False
                     jumped = True
             if jumped:
+                # the refused messages were the new measurement's: no evidence of two
+                # sources any more (a second one beside it is refused, and disputed, anew)
                 self.jumps += 1
+                self.disagreed_wall_ns = [-1, -1]
         stamps, interval, refused = self._stamp_ns, self._interval_ns, self._refused
         for i, k in pairs:
             last = rec[i]
@@ -200,12 +206,12 @@ class JointFeedback:
 
         It does once its last measurement is quiet for :data:`QUIET_INTERVALS` of its own
         intervals (at least :data:`QUIET_MIN_S`), and no message of it was taken between
-        refused ones for :data:`DISPUTE_S` (a second source beside a living first).
+        refused ones for :data:`MIXED_MEMORY_S` (a second source beside a living first).
         """
         interval = self._interval_ns[i]
         return (interval != 0.0
                 and at_ns - self._received_ns[i] >= max(_QUIET_MIN_NS, QUIET_INTERVALS * interval)
-                and at_ns - self._mixed_ns[i] >= _DISPUTE_NS)
+                and at_ns - self._mixed_ns[i] >= _MIXED_MEMORY_NS)
 
     def _replaced(self, i: int, position: float, velocity: float, now_ns: int,
                   stamp_ns: int | None) -> bool:
@@ -229,7 +235,9 @@ class JointFeedback:
         the last such message) no command can be held against a measurement.
         """
         for i, refused in enumerate(self._refused):
+            # (a joint measured longer ago than the hold is stale: its next message is taken)
             if refused is not None and 0 <= now_ns - refused[2] < _QUIET_MIN_NS \
+                    and now_ns - self._received_ns[i] < self._hold_ns \
                     and self._gone(i, refused[2]):
                 return True
         return False

@@ -176,8 +176,43 @@ def test_the_first_messages_of_a_base_back_after_the_quiet_are_pending_until_thr
     assert not feedback.replacing(t + 100 * MS)     # unconfirmed that long: no longer
     assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
     assert feedback.replacing(t + 10 * MS) and feedback.jumps == 0
+    assert feedback.disputed(time.monotonic_ns())          # two refused within a second
     assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 20 * MS)
     assert feedback.jumps == 1 and not feedback.replacing(t + 20 * MS)
+    # the refused ones were the new base's: no dispute left to hold the commands back
+    assert not feedback.disputed(time.monotonic_ns())
+
+
+def test_three_refused_messages_that_do_not_agree_in_a_row_are_no_replacement():
+    feedback = _limited()
+    names = STEER + DRIVE
+    last = _driving(feedback, 10, 1000)
+    t = last + 150 * MS
+    # a state far from both the old base and the zeros, then two zeros: the run starts anew
+    assert not feedback.update_values(names, [2.0, 2.0, 0.0, 0.0], [0.0, 0.0, -12.0, -12.0], t)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 10 * MS)
+    assert not feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 20 * MS)
+    assert feedback.jumps == 0
+    assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, t + 30 * MS)     # the third
+    assert feedback.jumps == 1
+
+
+def test_no_command_is_held_back_for_a_joint_gone_stale_beside_a_living_one():
+    """The steering's publisher alive, the drives' dead; whole messages of zeros beside."""
+    feedback = _limited()
+    t = 0
+    while t <= 1000 * MS:
+        angle = 40.0 + 12.0 * t * 1e-9
+        assert feedback.update_values(DRIVE, [angle, angle], [12.0, 12.0], t)
+        assert feedback.update_values(STEER, [3.0, 3.0], [0.0, 0.0], t + MS)
+        t += 10 * MS
+    last_drive = t - 10 * MS
+    for k in range(100):              # the drives' publisher dead; steering and zeros go on
+        now = t + k * 10 * MS
+        assert feedback.update_values(STEER, [3.0, 3.0], [0.0, 0.0], now)
+        feedback.update_values(STEER + DRIVE, [0.0] * 4, [0.0] * 4, now + 5 * MS)
+        if now + 5 * MS - last_drive >= 500 * MS:       # the drives' hold is over
+            assert not feedback.replacing(now + 5 * MS)
 
 
 def test_a_second_source_beside_a_living_base_is_not_taken_in_a_gap_of_the_base():
