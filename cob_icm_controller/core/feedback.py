@@ -154,8 +154,8 @@ class JointFeedback:
             return False
         pos, vel, rec, wall = self._position, self._velocity, self._received_ns, self.wall_ns
         wall_ns = time.monotonic_ns()
+        jumped = False
         if self._rate:
-            jumped = False
             for i, k in pairs:
                 if not self._plausible(i, position[k], velocity[k], now_ns, stamp_ns):
                     if 0 <= now_ns - rec[i] < self._hold_ns and \
@@ -179,7 +179,8 @@ class JointFeedback:
                     step - interval[i])
             if refused[i] is not None:
                 refused[i] = None
-                self._mixed_ns[i] = now_ns
+                if not jumped:          # the source's own message between refused ones
+                    self._mixed_ns[i] = now_ns
             pos[i] = position[k]
             vel[i] = velocity[k]
             rec[i] = now_ns

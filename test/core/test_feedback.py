@@ -181,6 +181,16 @@ def test_the_first_messages_of_a_base_back_after_the_quiet_are_pending_until_thr
     assert feedback.jumps == 1 and not feedback.replacing(t + 20 * MS)
     # the refused ones were the new base's: no dispute left to hold the commands back
     assert not feedback.disputed(time.monotonic_ns())
+    # and the new base counts as one source: restarted again at once, it is taken as quickly
+    last = t + 20 * MS
+    for k in range(1, 40):
+        assert feedback.update_values(names, [0.0] * 4, [0.0] * 4, last + k * 10 * MS)
+    last += 39 * 10 * MS
+    t = last + 150 * MS
+    for k in range(3):
+        feedback.update_values(names, [1.0, 1.0, 0.0, 0.0], [0.0, 0.0, 12.0, 12.0],
+                               t + k * 10 * MS)
+    assert feedback.jumps == 2
 
 
 def test_three_refused_messages_that_do_not_agree_in_a_row_are_no_replacement():
