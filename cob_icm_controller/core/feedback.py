@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import math
 import time
-from typing import Sequence
+from typing import NamedTuple, Sequence
 
 import numpy as np
 
 from .base import WheelState
+from .guard import fresh_within
 
 #: s of motion at the limits a measurement may be ahead of its receive time: messages of one
 #: source published over this long can arrive together (a late delivery, a stalled reader)
@@ -38,6 +39,20 @@ _MIXED_MEMORY_NS = int(MIXED_MEMORY_S * 1e9)
 
 
 _STAMP_LEAD_NS = int(STAMP_LEAD_S * 1e9)
+
+
+class _Refused(NamedTuple):
+    """A joint's value in the last refused message.
+
+    ``run``: how many refused messages in a row, each reachable from the one before, end
+    with it.
+    """
+
+    position: float
+    velocity: float
+    received_ns: int
+    stamp_ns: int
+    run: int
 
 
 class JointFeedback:
@@ -70,8 +85,7 @@ class JointFeedback:
         # refused messages in a row, each reachable from the one before, end with it; when
         # a message was last taken between refused ones (two sources interleaved)
         self._interval_ns = [0.0] * len(self.names)
-        self._refused: list[tuple[float, float, int, int, int] | None] = \
-            [None] * len(self.names)
+        self._refused: list[_Refused | None] = [None] * len(self.names)
         self._mixed_ns = [-_MIXED_MEMORY_NS] * len(self.names)
         #: messages refused because they disagree with the joints' fresh measured state
         self.disagreeing = 0
@@ -196,11 +210,11 @@ class JointFeedback:
         for j, k in pairs:
             before = self._refused[j]
             run = 1
-            if before is not None and self._reachable(j, before[0], before[1], before[2],
-                                                      before[3], position[k], velocity[k],
-                                                      now_ns, stamp_ns):
-                run = before[4] + 1
-            self._refused[j] = (position[k], velocity[k], now_ns, stamp_ns or -1, run)
+            if before is not None and self._reachable(
+                    j, before.position, before.velocity, before.received_ns, before.stamp_ns,
+                    position[k], velocity[k], now_ns, stamp_ns):
+                run = before.run + 1
+            self._refused[j] = _Refused(position[k], velocity[k], now_ns, stamp_ns or -1, run)
 
     def _gone(self, i: int, at_ns: int) -> bool:
         """Return whether joint ``i``'s source counts as gone at ``at_ns`` (see :meth:`limit`).
@@ -222,11 +236,11 @@ class JointFeedback:
         refused messages in a row, each reachable from the one before.
         """
         refused = self._refused[i]
-        if refused is None or refused[4] < REPLACEMENT_MESSAGES - 1 or not self._gone(i, now_ns):
+        if refused is None or refused.run < REPLACEMENT_MESSAGES - 1 \
+                or not self._gone(i, now_ns):
             return False
-        was_position, was_velocity, was_ns, was_stamp, _ = refused
-        return self._reachable(i, was_position, was_velocity, was_ns, was_stamp, position,
-                               velocity, now_ns, stamp_ns)
+        return self._reachable(i, refused.position, refused.velocity, refused.received_ns,
+                               refused.stamp_ns, position, velocity, now_ns, stamp_ns)
 
     def replacing(self, now_ns: int) -> bool:
         """Return whether a joint's source is gone and a message unlike it just came.
@@ -237,11 +251,21 @@ class JointFeedback:
         """
         for i, refused in enumerate(self._refused):
             # (a joint measured longer ago than the hold is stale: its next message is taken)
-            if refused is not None and 0 <= now_ns - refused[2] < _QUIET_MIN_NS \
+            if refused is not None and 0 <= now_ns - refused.received_ns < _QUIET_MIN_NS \
                     and now_ns - self._received_ns[i] < self._hold_ns \
-                    and self._gone(i, refused[2]):
+                    and self._gone(i, refused.received_ns):
                 return True
         return False
+
+    def fresh(self, now_ns: int, wall_now_ns: int, period: float) -> bool:
+        """Return whether every joint was measured within two steps of ``period``.
+
+        On both clocks: the steady one (``wall_now_ns``; a stalled simulated clock) and the
+        node clock (``now_ns``; simulated time faster than real time, where 0.5 s of it may
+        pass within 50 ms of wall time).
+        """
+        return (fresh_within(self.wall_ns, wall_now_ns, period)
+                and fresh_within(self._received_ns, now_ns, period))
 
     def _plausible(self, i: int, position: float, velocity: float, now_ns: int,
                    stamp_ns: int | None) -> bool:

@@ -41,7 +41,7 @@ from typing import Any, Sequence
 from sensor_msgs.msg import JointState
 
 from ..core.base import WheelCommand, WheelState
-from ..core.guard import OutputGuard, fresh_within
+from ..core.guard import OutputGuard
 from .runtime import QOS
 
 __all__ = ['CycleLog', 'EXTRA_NAMES', 'REBUILT', 'RESEED', 'TOPIC', 'guard_command']
@@ -62,18 +62,14 @@ def guard_command(guard: OutputGuard, raw: WheelCommand, feedback: Any, measured
 
     The time step is the time since the previously published command (``last_command_ns``;
     None: none since the core was re-seeded); ``measured`` (``feedback.state()``) bounds the
-    command only while every joint was measured within the guard's period on both the
-    steady clock (``feedback.wall_ns``: a stalled simulated clock) and the node clock
-    (``feedback.received_ns``: simulated time faster than real time, where 0.5 s of it may
-    pass within 50 ms of wall time) and the measurement is not in dispute (two sources of
-    the joints disagree, ``feedback.disputed``).  Returns (command, time step in s or None,
-    fresh).
+    command only while every joint was measured within the guard's period on the steady
+    and the node clock (``feedback.fresh``) and the measurement is not in dispute (two
+    sources of the joints disagree, ``feedback.disputed``).  Returns (command, time step in
+    s or None, fresh).
     """
     elapsed = None if last_command_ns is None else (now_ns - last_command_ns) * 1e-9
     wall_ns = time.monotonic_ns()
-    fresh = (fresh_within(feedback.wall_ns, wall_ns, guard.period)
-             and fresh_within(feedback.received_ns.tolist(), now_ns, guard.period)
-             and not feedback.disputed(wall_ns))
+    fresh = feedback.fresh(now_ns, wall_ns, guard.period) and not feedback.disputed(wall_ns)
     return guard.apply(raw, measured if fresh else None, elapsed), elapsed, fresh
 
 
