@@ -49,7 +49,9 @@ def _documents():
 def _cases():
     for path in _documents():
         for line, code in runnable_blocks(path.read_text()):
-            yield pytest.param(code, id=f'{path.relative_to(ROOT)}:{line}')
+            # a block on a ROS domain of its own runs processes at the wall clock's pace
+            marks = [pytest.mark.multiprocess] if DOMAIN.search(code) else []
+            yield pytest.param(code, id=f'{path.relative_to(ROOT)}:{line}', marks=marks)
 
 
 def test_the_readme_has_runnable_blocks():

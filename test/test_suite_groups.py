@@ -48,7 +48,7 @@ def test_every_timed_cost_names_a_test_and_the_groups_come_out_balanced():
         assert f'def {function}(' in (here / path).read_text(), f'{key} names no test'
     # the costliest first, each to the cheaper group (ties: the first): 9, 8, 4, 3, 3, 1 ->
     # {9, 3, 3} and {8, 4, 1}
-    keys = list(TIMED_COSTS)
-    picked = [next(k for k in keys if TIMED_COSTS[k] == c) for c in (9, 8, 4, 3)]
-    groups = timed_groups(picked + [picked[3], 'unknown::test'])
+    costs = {'a::t': 9, 'b::t': 8, 'c::t': 4, 'd::t': 3}
+    groups = timed_groups(['a::t', 'b::t', 'c::t', 'd::t', 'd::t', 'unknown::test'],
+                          costs=costs)
     assert groups == [0, 1, 1, 0, 0, 1]

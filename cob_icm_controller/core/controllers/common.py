@@ -216,6 +216,65 @@ class Controller:
         return cmd
 
 
+def _command_of_lists(values: tuple) -> WheelCommand:
+    return WheelCommand(*[np.array(v) for v in values])
+
+
+def _lists_of_command(c: WheelCommand) -> tuple:
+    return tuple(np.asarray(v, dtype=float).tolist()
+                 for v in (c.steer_angle, c.steer_rate, c.steer_accel, c.drive_angle,
+                           c.drive_rate, c.drive_accel))
+
+
+def _debug_of_floats(values: tuple) -> dict:
+    e0, e1, f0, f1, v0, v1 = values
+    return {'error': np.array((e0, e1)), 'force': np.array((f0, f1)),
+            'velocity': np.array((v0, v1))}
+
+
+def _floats_of_debug(d: dict) -> tuple:
+    return tuple(float(v) for name in ('error', 'force', 'velocity') for v in d[name])
+
+
+class _TwoForms:
+    """A value kept as numpy arrays (what callers read) or as floats (a fast path's).
+
+    Assigning one form drops the other, which is made once, when it is next read.
+    """
+
+    def __init__(self, arrays: str, floats: str, to_arrays, to_floats) -> None:
+        """Keep the forms in instance attributes ``arrays`` and ``floats``."""
+        self._names = arrays, floats
+        self._make = to_arrays, to_floats
+
+    def _get(self, obj, k: int):
+        value = getattr(obj, self._names[k])
+        if value is None:
+            value = self._make[k](getattr(obj, self._names[1 - k]))
+            setattr(obj, self._names[k], value)
+        return value
+
+    def _set(self, obj, k: int, value) -> None:
+        setattr(obj, self._names[k], value)
+        setattr(obj, self._names[1 - k], None)
+
+    def __get__(self, obj, owner=None):
+        """Return the arrays form (the descriptor itself on the class)."""
+        return self if obj is None else self._get(obj, 0)
+
+    def __set__(self, obj, value) -> None:
+        """Store the arrays form."""
+        self._set(obj, 0, value)
+
+    def floats(self, obj):
+        """Return the floats form of ``obj``'s value."""
+        return self._get(obj, 1)
+
+    def set_floats(self, obj, values) -> None:
+        """Store the floats form of ``obj``'s value."""
+        self._set(obj, 1, values)
+
+
 class FastPathMixin:
     """A controller whose cycle is computed with Python floats, numpy arrays made on demand.
 
@@ -230,63 +289,24 @@ class FastPathMixin:
     #: every step's command, icm and debug are new objects, never changed later
     fresh_outputs = True
 
-    @property
-    def last(self) -> WheelCommand:
-        """Return the last command (built from the stored lists when needed)."""
-        cmd = self._last_cmd
-        if cmd is None:
-            array = np.array
-            cmd = self._last_cmd = WheelCommand(*[array(v) for v in self._last_values])
-        return cmd
-
-    @last.setter
-    def last(self, cmd: WheelCommand) -> None:
-        self._last_cmd = cmd
-        self._last_values = None
+    #: the last command, as a WheelCommand of arrays or as six float lists
+    last = _TwoForms('_last_cmd', '_last_values', _command_of_lists, _lists_of_command)
+    #: the last step's 'error', 'force' and 'velocity' (phi, theta), as arrays or six floats
+    debug = _TwoForms('_debug', '_debug_values', _debug_of_floats, _floats_of_debug)
 
     def last_values(self) -> tuple:
         """Return the last command's six arrays as float lists (do not modify them)."""
-        values = self._last_values
-        if values is None:
-            c = self._last_cmd
-            values = self._last_values = tuple(
-                np.asarray(v, dtype=float).tolist()
-                for v in (c.steer_angle, c.steer_rate, c.steer_accel, c.drive_angle,
-                          c.drive_rate, c.drive_accel))
-        return values
+        return FastPathMixin.last.floats(self)
 
     def _set_last_values(self, values: tuple) -> None:
-        self._last_cmd = None
-        self._last_values = values
-
-    @property
-    def debug(self) -> dict:
-        """Return the last step's 'error', 'force' and 'velocity' (phi, theta) arrays."""
-        d = self._debug
-        if d is None:
-            e0, e1, f0, f1, v0, v1 = self._debug_values
-            array = np.array
-            d = self._debug = {'error': array((e0, e1)), 'force': array((f0, f1)),
-                               'velocity': array((v0, v1))}
-        return d
-
-    @debug.setter
-    def debug(self, d: dict) -> None:
-        self._debug = d
-        self._debug_values = None
+        FastPathMixin.last.set_floats(self, values)
 
     def debug_values(self) -> tuple:
         """Return :attr:`debug` as six floats: error, force and velocity (phi, theta)."""
-        values = self._debug_values
-        if values is None:
-            d = self._debug
-            values = self._debug_values = tuple(
-                float(v) for name in ('error', 'force', 'velocity') for v in d[name])
-        return values
+        return FastPathMixin.debug.floats(self)
 
     def _set_debug_values(self, values: tuple) -> None:
-        self._debug = None
-        self._debug_values = values
+        FastPathMixin.debug.set_floats(self, values)
 
     def icm_values(self) -> tuple:
         """Return :attr:`icm` as three floats (rho, phi, theta)."""

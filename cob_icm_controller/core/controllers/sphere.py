@@ -989,7 +989,7 @@ class SphereController(FastPathMixin, Controller):
         if cmd is None:
             rows = self._point_rows
             if rows is None:
-                return FastPathMixin.last.fget(self)
+                return FastPathMixin.last.__get__(self)
             count = self.model.n
             array = np.array
             points = [WheelCommand(array(a[:count]), array(w[:count]), array(c[:count]),
