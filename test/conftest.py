@@ -2,6 +2,7 @@
 
 import os
 from pathlib import Path
+import signal
 import tempfile
 
 from hypothesis import HealthCheck, settings
@@ -16,6 +17,33 @@ settings.load_profile('ci')
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='cob_icm_test_roslog_'))
+
+
+def _on_hangup(signum, frame) -> None:
+    """Do nothing: a suite started under nohup outlives its terminal."""
+
+
+def _signals_as_on_a_terminal() -> None:
+    """Catch SIGINT and SIGHUP in the test processes where they were ignored at start.
+
+    The tests send these signals to themselves and to the processes they start, and expect
+    what a terminal gives: Ctrl-C a KeyboardInterrupt, a hangup a stop.  A suite started in
+    the background by a script inherits SIGINT ignored, one under nohup SIGHUP ignored, and
+    every child of a test would inherit that too (Python keeps an ignored SIGINT, the nodes
+    keep an ignored SIGHUP as nohup asks), so those tests would wait for a child that never
+    stops.  A caught signal is reset to its default in a child, an ignored one is not: so
+    SIGINT raises KeyboardInterrupt here, and SIGHUP is caught and dropped here (in xdist's
+    workers too, told by the environment), and the children start as on a terminal.
+    """
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN \
+            or os.environ.get('COB_ICM_TEST_HANGUP_IGNORED'):
+        os.environ['COB_ICM_TEST_HANGUP_IGNORED'] = '1'
+        signal.signal(signal.SIGHUP, _on_hangup)
+
+
+_signals_as_on_a_terminal()
 
 
 @pytest.fixture

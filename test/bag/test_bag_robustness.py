@@ -19,8 +19,9 @@ from bag_testlib import TOPICS, make_message, sample_stream, write_bag
 from cob_icm_controller.bag import BagError, BagReader, BagWriter, info
 
 CHILD = textwrap.dedent("""
-    import sys, time
+    import faulthandler, signal, sys, time
     from cob_icm_controller.bag import BagWriter
+    faulthandler.register(signal.SIGUSR1)   # the test asks for the stacks of a hung child
     from geometry_msgs.msg import Twist
     path, chunk_size, interval, use_with = sys.argv[1], int(sys.argv[2]), sys.argv[3], sys.argv[4]
     interval = None if interval == 'none' else float(interval)
@@ -75,7 +76,17 @@ def _run_and_signal(python: str, env: dict[str, str], tmp_path: Path, bag: Path,
                 child.kill()
                 pytest.fail(f'child wrote too little: {child.stderr.read()[-2000:]}')
             child.send_signal(sig)
-            child.wait(timeout=20)
+            sent = time.monotonic()
+            try:
+                child.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                # say where it hangs: the child's stacks, then its stderr
+                child.send_signal(signal.SIGUSR1)
+                time.sleep(1.0)
+                child.kill()
+                _, err = child.communicate()
+                pytest.fail(f'child still running {time.monotonic() - sent:.1f} s after '
+                            f'signal {sig}; its stderr:\n{err[-4000:]}')
         finally:
             if child.poll() is None:
                 child.kill()
