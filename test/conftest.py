@@ -19,31 +19,41 @@ os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'OFF')
 os.environ.setdefault('ROS_LOG_DIR', tempfile.mkdtemp(prefix='cob_icm_test_roslog_'))
 
 
-def _on_hangup(signum, frame) -> None:
-    """Do nothing: a suite started under nohup outlives its terminal."""
+#: the signals caught here instead of ignored, with what they were
+_CAUGHT: list = []
 
 
-def _signals_as_on_a_terminal() -> None:
-    """Catch SIGINT and SIGHUP in the test processes where they were ignored at start.
+def _dropped(signum, frame) -> None:
+    """Do nothing: the signal stays without effect on the test process, as asked."""
 
-    The tests send these signals to themselves and to the processes they start, and expect
-    what a terminal gives: Ctrl-C a KeyboardInterrupt, a hangup a stop.  A suite started in
-    the background by a script inherits SIGINT ignored, one under nohup SIGHUP ignored, and
-    every child of a test would inherit that too (Python keeps an ignored SIGINT, the nodes
-    keep an ignored SIGHUP as nohup asks), so those tests would wait for a child that never
-    stops.  A caught signal is reset to its default in a child, an ignored one is not: so
-    SIGINT raises KeyboardInterrupt here, and SIGHUP is caught and dropped here (in xdist's
-    workers too, told by the environment), and the children start as on a terminal.
+
+def pytest_configure(config):
+    """Catch, and drop, the stop signals that were ignored where the run began.
+
+    The tests signal the processes they start and expect them to stop as on a terminal:
+    Ctrl-C a KeyboardInterrupt, a hangup a stop.  A run started in the background by a
+    script ignores SIGINT, one under nohup SIGHUP, and an ignored signal stays ignored in
+    every child (Python keeps an ignored SIGINT, the nodes an ignored SIGHUP, as nohup
+    asks): such a test would wait for its child to the end of its time, or for ever.  A
+    caught signal is reset to its default in a child: so the process that runs the tests
+    catches and drops them (it still outlives its terminal), and the processes its tests
+    start get the defaults (they stop on a hangup, as they would on a terminal).  pytest's
+    main process, where it only hands the tests to xdist's workers, keeps them ignored, so
+    that the workers start with them ignored and catch them in turn.
     """
-    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-    if signal.getsignal(signal.SIGHUP) is signal.SIG_IGN \
-            or os.environ.get('COB_ICM_TEST_HANGUP_IGNORED'):
-        os.environ['COB_ICM_TEST_HANGUP_IGNORED'] = '1'
-        signal.signal(signal.SIGHUP, _on_hangup)
+    if not os.environ.get('PYTEST_XDIST_WORKER') and getattr(config.option, 'numprocesses',
+                                                             None):
+        return
+    for sig in (signal.SIGINT, signal.SIGHUP):
+        if signal.getsignal(sig) is signal.SIG_IGN:
+            _CAUGHT.append((sig, signal.signal(sig, _dropped)))
 
 
-_signals_as_on_a_terminal()
+def pytest_unconfigure(config):
+    """Give back the ignoring, so that a signal during the interpreter's exit does nothing."""
+    while _CAUGHT:
+        sig, before = _CAUGHT.pop()
+        signal.signal(sig, before)
 
 
 @pytest.fixture
