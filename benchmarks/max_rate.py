@@ -176,9 +176,10 @@ def proc_cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / CLK_TCK      # fields 14 and 15 of stat
 
 
+#: python -c's argv[0] is '-c', which run_main would take for an argument of the node's own
 IDLE_NODE = ('import sys; from rclpy.node import Node; '
              'from cob_icm_controller.ros.runtime import run_main; '
-             "sys.exit(run_main('idle_node', sys.argv, "
+             "sys.exit(run_main('idle_node', ['idle_node'] + sys.argv[1:], "
              "lambda c: [Node('idle_node', context=c)]))")
 
 
