@@ -63,6 +63,7 @@ TIMED_COSTS = {
     'ros/test_ros_fake_base.py::test_publishes_clock_paced_by_the_real_time_factor': 2,
     'ros/test_ros_executor.py::test_console_scripts_on_the_executor_drive_and_stop_on_sigterm': 2,
     'ros/test_ros_executor.py::test_run_main_keeps_a_timer_running_under_a_message_flood': 2,
+    'ros/test_ros_demo.py::test_a_demo_whose_teardown_hangs_ends_with_the_bag_finished': 2.5,
 }
 
 

@@ -63,7 +63,7 @@ from .lockstep import (
     spin_until,
     spin_until_idle,
 )
-from .runtime import QOS, StartupError, one_line, parameter_list
+from .runtime import QOS, StartupError, one_line, parameter_list, teardown_watchdog
 from .scenario_player import ScenarioPlayerNode
 
 
@@ -709,16 +709,19 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
     finally:
         if bag is not None and not bag.closed:
             bag.close()
-        for executor in executors:
-            executor.shutdown(timeout_sec=0.1)
-        for node in nodes:
-            close = getattr(node, 'close', None) if node is view else None
-            if close is not None:
-                close()                  # the live view's server
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
         if recorder is not None:
             recorder.data.close()
+        # the bag is finished: a middleware teardown that hangs ends the process (exit 1,
+        # the threads' stacks on stderr) instead of holding it for ever
+        with teardown_watchdog():
+            for executor in executors:
+                executor.shutdown(timeout_sec=0.1)
+            for node in nodes:
+                close = getattr(node, 'close', None) if node is view else None
+                if close is not None:
+                    close()                  # the live view's server
+                node.destroy_node()
+            rclpy.try_shutdown(context=context)
 
 
 def drain_recorder(executor, recorder: RecorderNode, published: dict,

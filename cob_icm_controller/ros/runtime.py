@@ -151,8 +151,22 @@ def teardown_watchdog(seconds: float | None = None):
 
     faulthandler's watchdog is a thread of its own, in C: it runs while the main thread is
     stuck in the middleware holding the GIL, where no Python thread or signal handler could.
+    The stacks go to stderr, or to the process's own where stderr is replaced by an object
+    without a file descriptor (a caller capturing it); with neither the block runs unwatched.
     """
-    faulthandler.dump_traceback_later(TEARDOWN_S if seconds is None else seconds, exit=True)
+    out = None
+    for stream in (sys.stderr, sys.__stderr__):
+        try:
+            stream.fileno()
+        except (AttributeError, OSError, ValueError):
+            continue
+        out = stream
+        break
+    if out is None:
+        yield
+        return
+    faulthandler.dump_traceback_later(TEARDOWN_S if seconds is None else seconds, exit=True,
+                                      file=out)
     try:
         yield
     finally:

@@ -108,3 +108,37 @@ def test_cli_demo_without_figures_writes_the_bag_only(tmp_path, capsys):
     assert (bag / 'metadata.yaml').is_file()
     assert not (bag / 'figures').exists()
 
+
+
+HANGING_DEMO_TEARDOWN = """
+import sys, time
+from cob_icm_controller import cli
+from cob_icm_controller.ros import demo, runtime
+
+def stuck(self):
+    time.sleep(120)                  # the middleware's destroy that never comes back
+
+runtime.TEARDOWN_S = 1.0
+demo.RecorderNode.destroy_node = stuck
+sys.exit(cli.main(['demo', '--fast', '--no-figures', '--duration', '1', '--out', sys.argv[1]]))
+"""
+
+
+def test_a_demo_whose_teardown_hangs_ends_with_the_bag_finished(tmp_path):
+    """A destroy that never returns: exit 1 after the limit, the stacks said, the bag whole."""
+    import subprocess
+    import sys
+    import time
+
+    from cob_icm_controller.bag import BagReader
+
+    t0 = time.monotonic()
+    proc = subprocess.run([sys.executable, '-c', HANGING_DEMO_TEARDOWN, str(tmp_path)],
+                          capture_output=True, text=True, timeout=90)
+    took = time.monotonic() - t0
+    print(f'ended {took:.2f} s after start, status {proc.returncode}')
+    assert proc.returncode == 1 and took < 60.0, proc.stderr[-3000:]
+    assert 'Timeout (0:00:01)!' in proc.stderr and 'stuck' in proc.stderr
+    (bag,) = [p.parent for p in tmp_path.glob('*/metadata.yaml')]
+    reader = BagReader(bag)
+    assert not reader.recovered and reader.message_count > 0
