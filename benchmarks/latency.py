@@ -240,13 +240,14 @@ def run_rate(context, kind: str, rate_hz: float, steps: int, rng) -> dict:
     period = 1.0 / rate_hz
     probe = Probe(context, f'latency_probe_{int(rate_hz)}', period, steps, rng)
     nodes = (ctrl, fake, probe)
-    on_twist = ctrl._on_twist
+    # the sources' subscriptions hand each command to inputs.accept (looked up per message)
+    accept = ctrl.inputs.accept
 
-    def timed_on_twist(source, msg):           # one time.time_ns() per Twist, then the node's
+    def timed_accept(source, msg, at_ns):      # one time.time_ns() per Twist, then the node's
         if source.topic == 'cmd_vel/joy':
             probe.twist_cb_ns = time.time_ns()
-        on_twist(source, msg)
-    ctrl._on_twist = timed_on_twist
+        accept(source, msg, at_ns)
+    ctrl.inputs.accept = timed_accept
     for node in nodes:
         executor.add_node(node)
     try:
