@@ -12,8 +12,11 @@ of both, and which of the plans was taken.
 With ``--bent``, also the fastest of tempo's plan and of bent paths: the quadratic Bezier
 curves in twist space from the twist at the first target to the second, their control
 point the chord's midpoint moved by L times the chord's length, away from the origin, towards
-it, or either way across (four per L), each time-parameterised as tempo's paths are and
-kept only when no twist on it is beyond a drive's rate or passes through zero.
+it, or either way across (four per L; the path's farthest point from the chord is half as
+far), each time-parameterised as tempo's paths are and kept only when no twist on it passes
+through zero or needs a drive rate beyond the limit by more than 1e-6 of it (tempo rejects
+its own curved paths at the limit exactly, and so also those whose ends, targets at the
+drive limit, exceed it by a rounding error).
 """
 
 import argparse

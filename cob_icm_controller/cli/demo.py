@@ -36,7 +36,8 @@ def cmd_demo(args) -> int:
     try:
         result = run_demo(args.scenario, duration=args.duration, seed=args.seed,
                           controller=args.controller, out=args.out, fast=args.fast,
-                          config=args.config, progress=True, foxglove=args.foxglove)
+                          config=args.config, progress=True, foxglove=args.foxglove,
+                          watch_teardown=True)
     except DemoError as exc:
         raise CliError(str(exc)) from None
     figures = [] if args.no_figures else draw_figures(result)

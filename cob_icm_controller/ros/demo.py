@@ -30,6 +30,7 @@ shortfall in one sentence (``shortfalls``).
 
 from __future__ import annotations
 
+import contextlib
 from dataclasses import dataclass, field
 import datetime
 from pathlib import Path
@@ -525,7 +526,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
              controller: str | None = None, out: str | Path = 'runs', fast: bool = True,
              config: str | None = None, record: bool = True, progress: bool = False,
              reaction_timeout: float = 30.0,
-             foxglove: int | None = None) -> DemoResult:
+             foxglove: int | None = None, watch_teardown: bool = False) -> DemoResult:
     """Run the scenario through icm_controller and fake_base; return the topic-measured metrics.
 
     ``reaction_timeout`` (s, wall) is how long a lockstep stage may take before the run is
@@ -536,6 +537,11 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
 
     ``foxglove`` (a port; 0: any free one) also serves the run live to the Foxglove app
     (:mod:`.live_view`) while it runs.
+
+    ``watch_teardown`` (for a process of its own, as ``cob-icm demo``): a middleware
+    teardown that takes longer than :data:`.runtime.TEARDOWN_S` ends the process with
+    status 1 and the threads' stacks, the bag finished before; the summary is lost then.
+    Off, a caller's process is never ended (a teardown that hangs holds it).
 
     Raises DemoError (one line) for unusable arguments, parameters or output paths.
     """
@@ -713,7 +719,7 @@ def run_demo(scenario: str = 'fig8', *, duration: float | None = None, seed: int
             recorder.data.close()
         # the bag is finished: a middleware teardown that hangs ends the process (exit 1,
         # the threads' stacks on stderr) instead of holding it for ever
-        with teardown_watchdog():
+        with teardown_watchdog() if watch_teardown else contextlib.nullcontext():
             for executor in executors:
                 executor.shutdown(timeout_sec=0.1)
             for node in nodes:

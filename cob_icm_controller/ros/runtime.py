@@ -157,11 +157,12 @@ def teardown_watchdog(seconds: float | None = None):
     out = None
     for stream in (sys.stderr, sys.__stderr__):
         try:
-            stream.fileno()
+            fd = stream.fileno()
         except (AttributeError, OSError, ValueError):
             continue
-        out = stream
-        break
+        if isinstance(fd, int) and fd >= 0:
+            out = fd
+            break
     if out is None:
         yield
         return
