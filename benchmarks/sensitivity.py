@@ -197,10 +197,9 @@ def main() -> int:
             json.dump([{'k_nu': k[0], 'd_max': k[1], 'rho': k[2], 'seed': k[3], **v}
                        for k, v in sorted(rows.items())], f, indent=1)
     if not rows:
-        where = f' in {args.runs} of {args.duration:g} s' if args.partial else ''
-        print(f'sensitivity: no runs to tabulate{where} (the study without --partial '
-              'writes them there)' if where else 'sensitivity: no runs to tabulate',
-              file=sys.stderr)
+        where = (f' in {args.runs} of {args.duration:g} s (the study without --partial '
+                 'writes them there)') if args.partial else ''
+        print(f'sensitivity: no runs to tabulate{where}', file=sys.stderr)
         return 1
     table = summarise(rows)
     print(markdown(table, COLUMNS))

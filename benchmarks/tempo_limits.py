@@ -74,11 +74,11 @@ def bent_duration(ctrl, x, angle, bends) -> float:
     across = np.cross(chord, out)
     across /= np.linalg.norm(across)
     best, eps = math.inf, 1e-9
+    grid = [k / GRID for k in range(GRID + 1)]
     for bend in bends:
         for direction in (out, -out, across, -across):
             xa = 2.0 * (middle + bend * length * direction - x0)
             line, duration = ctrl._plan_line(list(x0), list(x1), angle, eps, list(xa * eps))
-            grid = [k / GRID for k in range(GRID + 1)]
             if any(abs(t[3]) > ctrl.d_rate * (1.0 + 1e-6) for s in grid
                    for t in ctrl._wheel_terms(line, s)):
                 continue

@@ -5,12 +5,16 @@ from __future__ import annotations
 import json
 import math
 from pathlib import Path
+import subprocess
+import sys
+import time
 
 from mcap.reader import make_reader
 import pytest
 import yaml
 
 from cob_icm_controller import cli
+from cob_icm_controller.bag import BagReader
 from cob_icm_controller.core.config import load_all
 from cob_icm_controller.core.scenarios import make_scenario
 from cob_icm_controller.core.sim import simulate
@@ -109,7 +113,6 @@ def test_cli_demo_without_figures_writes_the_bag_only(tmp_path, capsys):
     assert not (bag / 'figures').exists()
 
 
-
 HANGING_DEMO_TEARDOWN = """
 import sys, time
 from cob_icm_controller import cli
@@ -126,12 +129,6 @@ sys.exit(cli.main(['demo', '--fast', '--no-figures', '--duration', '1', '--out',
 
 def test_a_demo_whose_teardown_hangs_ends_with_the_bag_finished(tmp_path):
     """A destroy that never returns: exit 1 after the limit, the stacks said, the bag whole."""
-    import subprocess
-    import sys
-    import time
-
-    from cob_icm_controller.bag import BagReader
-
     t0 = time.monotonic()
     proc = subprocess.run([sys.executable, '-c', HANGING_DEMO_TEARDOWN, str(tmp_path)],
                           capture_output=True, text=True, timeout=90)
